@@ -1,0 +1,185 @@
+"""The collocation grid of a multiple-phase periodic orbit (problem-free, numpy only).
+
+A phase is one bang-bang thrust arc.  Each phase is split into segments;
+each segment of degree N carries N LGR collocation points.  The state
+point at the end of a segment is the first point of the next segment, and
+the end of the last phase is the start of the first phase (periodicity), so
+the orbit has exactly as many state points as collocation points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .lgr import lgr_differentiation_matrix, lgr_nodes, interpolation_matrix, state_points
+
+
+@dataclass(frozen=True)
+class PhaseMesh:
+    """Segments of one phase.
+
+    Attributes
+    ----------
+    fractions : ndarray, shape (S,)
+        Segment lengths as fractions of the phase duration; they sum to 1.
+    degrees : ndarray of int, shape (S,)
+        Number of LGR collocation points in each segment.
+    """
+
+    fractions: np.ndarray
+    degrees: np.ndarray
+
+    @classmethod
+    def uniform(cls, segments: int, degree: int) -> "PhaseMesh":
+        if int(segments) != segments or segments < 1:
+            raise ValueError(f"segments must be a positive integer, got {segments!r}")
+        if int(degree) != degree or degree < 1:
+            raise ValueError(f"degree must be a positive integer, got {degree!r}")
+        return cls(np.full(int(segments), 1.0 / segments), np.full(int(segments), int(degree)))
+
+    def __post_init__(self):
+        fr = np.asarray(self.fractions, dtype=float)
+        dg = np.asarray(self.degrees, dtype=int)
+        if fr.ndim != 1 or fr.size == 0 or fr.shape != dg.shape:
+            raise ValueError("fractions and degrees must be equal-length, non-empty 1-D arrays")
+        if np.any(fr <= 0) or abs(fr.sum() - 1.0) > 1e-12:
+            raise ValueError("segment fractions must be positive and sum to 1")
+        if np.any(dg < 1):
+            raise ValueError("segment degrees must be >= 1")
+        object.__setattr__(self, "fractions", fr / fr.sum())
+        object.__setattr__(self, "degrees", dg)
+
+    @property
+    def n_points(self) -> int:
+        return int(self.degrees.sum())
+
+    @property
+    def boundaries(self) -> np.ndarray:
+        """Segment boundaries as fractions of the phase, shape (S + 1,)."""
+        return np.concatenate([[0.0], np.cumsum(self.fractions)])
+
+
+@dataclass(frozen=True)
+class OrbitGrid:
+    """Nodes, weights and the cyclic differentiation matrix of a whole orbit.
+
+    Attributes
+    ----------
+    phases : tuple of PhaseMesh
+    n : int
+        Number of collocation (= state) points.
+    phase_index : ndarray of int, shape (n,)
+        Phase of each point.
+    segment_fraction : ndarray, shape (n,)
+        Length of the point's segment as a fraction of its phase.
+    weights : ndarray, shape (n,)
+        LGR weight of each point on its segment's reference interval [-1, 1].
+    phase_position : ndarray, shape (n,)
+        Position of each point within its phase, in [0, 1).
+    D : scipy.sparse.csr_matrix, shape (n, n)
+        (D @ X)[k] is dX/dtau at point k of its segment, using the state
+        points of that segment and the first point of the next one (cyclic).
+    """
+
+    phases: tuple
+    n: int = field(init=False)
+    phase_index: np.ndarray = field(init=False)
+    segment_fraction: np.ndarray = field(init=False)
+    weights: np.ndarray = field(init=False)
+    phase_position: np.ndarray = field(init=False)
+    segment_index: np.ndarray = field(init=False)
+    D: sp.csr_matrix = field(init=False)
+
+    def __post_init__(self):
+        if len(self.phases) == 0:
+            raise ValueError("an orbit needs at least one phase")
+        phase_index, seg_frac, weights, position, seg_index = [], [], [], [], []
+        rows, cols, vals = [], [], []
+        n = sum(ph.n_points for ph in self.phases)
+        k0 = 0
+        seg_counter = 0
+        for p, ph in enumerate(self.phases):
+            bounds = ph.boundaries
+            for s, (frac, N) in enumerate(zip(ph.fractions, ph.degrees)):
+                tau, w = lgr_nodes(int(N))
+                Dseg = lgr_differentiation_matrix(int(N))
+                cols_seg = [(k0 + j) % n for j in range(N + 1)]
+                for i in range(N):
+                    for j in range(N + 1):
+                        rows.append(k0 + i)
+                        cols.append(cols_seg[j])
+                        vals.append(Dseg[i, j])
+                phase_index += [p] * N
+                seg_frac += [frac] * N
+                weights += list(w)
+                position += list(bounds[s] + frac * (tau + 1.0) / 2.0)
+                seg_index += [seg_counter] * N
+                seg_counter += 1
+                k0 += N
+        # n == 1 would alias a segment's end onto its start; duplicates are summed.
+        D = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        object.__setattr__(self, "n", n)
+        object.__setattr__(self, "phase_index", np.asarray(phase_index))
+        object.__setattr__(self, "segment_fraction", np.asarray(seg_frac))
+        object.__setattr__(self, "weights", np.asarray(weights))
+        object.__setattr__(self, "phase_position", np.asarray(position))
+        object.__setattr__(self, "segment_index", np.asarray(seg_index))
+        object.__setattr__(self, "D", D)
+
+    @property
+    def n_phases(self) -> int:
+        return len(self.phases)
+
+    def ranges(self, durations: np.ndarray) -> np.ndarray:
+        """Scaled range r_bar of every point for given phase durations, shape (n,)."""
+        durations = np.asarray(durations, dtype=float)
+        starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+        return starts[self.phase_index] + self.phase_position * durations[self.phase_index]
+
+    def dtau_scale(self, durations):
+        """d r_bar / d tau at every point: half the segment length, shape (n,)."""
+        return 0.5 * self.segment_fraction * np.asarray(durations)[self.phase_index]
+
+    def segments(self):
+        """Yield (phase, first point index, degree, fraction, start fraction) per segment."""
+        k0 = 0
+        for p, ph in enumerate(self.phases):
+            for s, (frac, N) in enumerate(zip(ph.fractions, ph.degrees)):
+                yield p, k0, int(N), float(frac), float(ph.boundaries[s])
+                k0 += int(N)
+
+    def interpolate(self, values: np.ndarray, durations, r_query) -> np.ndarray:
+        """Evaluate the piecewise collocation polynomials at ranges `r_query`.
+
+        Parameters
+        ----------
+        values : ndarray, shape (m, n)
+            Values at the state points (cyclic: the end of the orbit is point 0).
+        durations : array_like, shape (P,)
+        r_query : array_like, shape (q,)
+            Ranges, taken modulo the period.
+
+        Returns
+        -------
+        ndarray, shape (m, q)
+        """
+        values = np.atleast_2d(values)
+        durations = np.asarray(durations, dtype=float)
+        period = durations.sum()
+        r_query = np.mod(np.atleast_1d(np.asarray(r_query, dtype=float)), period)
+        starts = np.concatenate([[0.0], np.cumsum(durations)])
+        out = np.empty((values.shape[0], r_query.size))
+        done = np.zeros(r_query.size, dtype=bool)
+        for p, k0, N, frac, start in self.segments():
+            a = starts[p] + start * durations[p]
+            b = a + frac * durations[p]
+            mask = (~done) & (r_query >= a) & (r_query <= b)
+            if not np.any(mask):
+                continue
+            tau = 2.0 * (r_query[mask] - a) / (b - a) - 1.0
+            idx = [(k0 + j) % self.n for j in range(N + 1)]
+            out[:, mask] = values[:, idx] @ interpolation_matrix(state_points(N), tau).T
+            done |= mask
+        return out
