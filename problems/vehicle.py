@@ -98,6 +98,13 @@ class CruiseModel:
         self.aerodynamics = ca.Function("aerodynamics", [x, u], [q, lift, drag],
                                         ["x", "u"], ["q", "lift", "drag"])
         self.load_factor = ca.Function("load_factor", [x, u], [lift / p.W], ["x", "u"], ["n"])
+        # Derived by AD from H, so the physics stays in one place.
+        H_T = ca.jacobian(H, T)
+        self.switching_function = ca.Function("switching_function", [x, u, lam], [H_T],
+                                              ["x", "u", "lam"], ["H_T"])
+        self.legendre_clebsch = ca.Function("legendre_clebsch", [x, u, lam, T],
+                                            [ca.hessian(H, u)[0]], ["x", "u", "lam", "T"],
+                                            ["H_uu"])
 
     @property
     def thrust_levels(self) -> dict[str, float]:

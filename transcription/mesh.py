@@ -183,3 +183,39 @@ class OrbitGrid:
             out[:, mask] = values[:, idx] @ interpolation_matrix(state_points(N), tau).T
             done |= mask
         return out
+
+
+def interpolate_collocated(grid: OrbitGrid, values: np.ndarray, durations, r_query) -> np.ndarray:
+    """Evaluate quantities known only at collocation points (controls, costates).
+
+    Within each segment the N collocation values are interpolated by the
+    polynomial of degree N - 1 through them (extrapolated up to the segment
+    end).
+
+    Parameters
+    ----------
+    values : ndarray, shape (m, n)
+    durations : array_like, shape (P,)
+    r_query : array_like, shape (q,)
+
+    Returns
+    -------
+    ndarray, shape (m, q)
+    """
+    values = np.atleast_2d(values)
+    durations = np.asarray(durations, dtype=float)
+    period = durations.sum()
+    r_query = np.mod(np.atleast_1d(np.asarray(r_query, dtype=float)), period)
+    starts = np.concatenate([[0.0], np.cumsum(durations)])
+    out = np.empty((values.shape[0], r_query.size))
+    done = np.zeros(r_query.size, dtype=bool)
+    for p, k0, N, frac, start in grid.segments():
+        a = starts[p] + start * durations[p]
+        b = a + frac * durations[p]
+        mask = (~done) & (r_query >= a) & (r_query <= b)
+        if not np.any(mask):
+            continue
+        tau = 2.0 * (r_query[mask] - a) / (b - a) - 1.0
+        out[:, mask] = values[:, k0:k0 + N] @ interpolation_matrix(lgr_nodes(N)[0], tau).T
+        done |= mask
+    return out

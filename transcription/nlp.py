@@ -230,8 +230,10 @@ class PeriodicCollocationNLP:
         z0 = self.pack(guess.durations, guess.X, guess.U)
         z0 = np.clip(z0, self.lbx, self.ubx)
         args = dict(x0=z0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        if guess.lam_g is not None and np.size(guess.lam_g) == self.lbg.size:
-            args["lam_g0"] = guess.lam_g
+        if guess.lam_g is not None and np.size(guess.lam_g) == self.n_defects:
+            # Multipliers of the defects; any further constraints start at zero.
+            args["lam_g0"] = np.concatenate([np.ravel(guess.lam_g),
+                                             np.zeros(self.lbg.size - self.n_defects)])
         if guess.lam_x is not None and np.size(guess.lam_x) == z0.size:
             args["lam_x0"] = guess.lam_x
         t0 = time.perf_counter()

@@ -1,0 +1,89 @@
+"""`optimize CONFIG [--out DIR] [--no-plots]`: solve a periodic-cruise config.
+
+Exit codes: 0 optimal, 1 the solver failed (or the period collapsed), 2 bad
+input.  Files in DIR are replaced atomically; on failure only summary.json
+is written, and an earlier good solution.npz is kept.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+from .config import ConfigError, load_config
+from .solution import save_solution, write_atomic
+
+
+def _json_default(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def write_json(path: str, data: dict) -> None:
+    write_atomic(path, (json.dumps(data, indent=2, default=_json_default) + "\n").encode())
+
+
+def format_summary(s: dict) -> str:
+    lines = [
+        f"status              {s['status']}" + (f"  ({s.get('message')})" if s["status"] != "optimal" else ""),
+        f"J                   {s['J']:.12g} lb/ft   (steady cruise {s['J_steady']:.12g})",
+        f"saving              {s['saving_percent']:.4f} %",
+        f"period r_p          {s['period']:.10g}   arcs {s['thrust_sequence']}",
+        f"phase durations     {', '.join(f'{v:.10g}' for v in s['phase_durations'])}",
+        f"peak-altitude Mach  {s['peak_altitude_mach']:.6g}",
+        f"lambda_M range      [{s['lambda_M_range'][0]:.5g}, {s['lambda_M_range'][1]:.5g}]",
+        f"max load factor     {s['max_load_factor']:.5g} g",
+        f"H - J               {s['H_minus_J']:.3e}   H variation {s['H_variation']:.3e}",
+        f"active bounds       {', '.join(s['active_bounds']) or 'none'}",
+        f"iterations          {s['iterations']}   solve {s['solve_seconds']:.3f} s, build {s['build_seconds']:.3f} s",
+    ]
+    if s.get("degenerate_period"):
+        lines.append("WARNING: the period collapsed to its lower limit: this is chattering "
+                     "steady cruise, not an orbit")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="optimize", description=__doc__.splitlines()[0])
+    parser.add_argument("config", help="YAML run configuration")
+    parser.add_argument("--out", help="output directory (default runs/<config name>)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--quiet", action="store_true", help="no Ipopt log")
+    args = parser.parse_args(argv)
+    try:
+        cfg = load_config(args.config)
+        if args.quiet:
+            cfg.solver["print_level"] = 0
+        out = args.out or os.path.join("runs", cfg.name)
+        from .run import solve  # CasADi is imported only once the input is known good
+        result = solve(cfg)
+    except ConfigError as exc:
+        print(f"optimize: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("optimize: interrupted; nothing written", file=sys.stderr)
+        return 130
+    summary = result.summary
+    ok = summary["status"] == "optimal" and not summary["degenerate_period"]
+    if summary["status"] == "optimal" and summary["degenerate_period"]:
+        summary["status"] = "degenerate"
+    os.makedirs(out, exist_ok=True)
+    if ok:
+        save_solution(result.solution, os.path.join(out, "solution.npz"))
+    write_json(os.path.join(out, "summary.json"), summary)
+    print()
+    print(format_summary(summary))
+    if ok and cfg.plots and not args.no_plots:
+        from .figures import orbit_figures
+        paths = orbit_figures(result.solution, os.path.join(out, "figures"), cfg.name)
+        print(f"figures             {os.path.join(out, 'figures')} ({len(paths)} files)")
+    print(f"written             {out}/{'solution.npz, ' if ok else ''}summary.json")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

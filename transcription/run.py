@@ -1,0 +1,177 @@
+"""From a RunConfig to a solved orbit: guess, NLP solve(s) and the summary."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from problems import CruiseModel, steady_cruise
+from .analysis import diagnostics, steady_reference
+from .config import ConfigError, RunConfig
+from .mesh import OrbitGrid, PhaseMesh, interpolate_collocated
+from .nlp import Guess, NLPResult, PeriodicCollocationNLP
+from .solution import OrbitSolution, SolutionFileError, load_solution
+
+
+def grid_of(cfg: RunConfig) -> OrbitGrid:
+    return OrbitGrid(tuple(PhaseMesh.uniform(ph.segments, ph.degree) for ph in cfg.phases))
+
+
+def thrust_values(model: CruiseModel, levels) -> np.ndarray:
+    return np.array([model.thrust_levels[level] for level in levels], dtype=float)
+
+
+def steady_guess(model: CruiseModel, grid: OrbitGrid, levels, mach: float, period: float,
+                 amplitude: float, thrust_fraction: float, phase: float = 0.0) -> Guess:
+    """A guess built around the optimal steady cruise at Mach `mach`.
+
+    The altitude oscillates as h_ss + amplitude*sin(2 pi r/period + phase) at
+    constant specific energy (so M follows from energy conservation), gamma
+    is the slope of that path and C_L the steady value.  The max-thrust arcs
+    share `thrust_fraction` of the period, the min-thrust arcs the rest.
+    """
+    p = model.params
+    ss = steady_cruise(model, mach)
+    n_max = sum(1 for lv in levels if lv == "max")
+    n_min = len(levels) - n_max
+    durations = np.array([
+        period * (thrust_fraction / n_max if lv == "max" else (1 - thrust_fraction) / max(n_min, 1))
+        for lv in levels])
+    if n_max == 0 or n_min == 0:
+        durations = np.full(len(levels), period / len(levels))
+    r = grid.ranges(durations)
+    theta = 2 * np.pi * r / period + phase
+    h = ss.h_bar + amplitude * np.sin(theta)
+    c = p.a**2 / (2 * p.g * p.F)
+    M = np.sqrt(np.maximum(ss.energy_bar - h, 1e-12) / c)
+    gamma = np.arctan(amplitude * 2 * np.pi / period * np.cos(theta))
+    X = np.vstack([h, M, gamma])
+    U = np.full((1, grid.n), ss.C_L)
+    return Guess(durations, X, U)
+
+
+def guess_from_solution(model: CruiseModel, grid: OrbitGrid, levels, stored: OrbitSolution,
+                        weights: np.ndarray) -> Guess:
+    """Interpolate a stored orbit, with its multipliers, onto a new grid."""
+    durations = np.asarray(stored.durations, float)
+    old = stored.grid
+    r_new = grid.ranges(durations)
+    X = old.interpolate(stored.X, durations, r_new)
+    # Controls and costates live at collocation points; within a phase they are smooth.
+    U = interpolate_collocated(old, stored.U, durations, r_new)
+    lam = interpolate_collocated(old, stored.lam, durations, r_new)
+    mu = -lam * weights[None, :] / durations.sum()
+    return Guess(durations, X, U, lam_g=np.asarray(mu).ravel(order="F"))
+
+
+@dataclass
+class RunResult:
+    """What `optimize` produced: the orbit, the NLP outcome and the summary."""
+
+    solution: OrbitSolution
+    nlp: NLPResult
+    summary: dict
+
+
+def initial_guess(cfg: RunConfig, model: CruiseModel, grid: OrbitGrid) -> tuple[Guess, str]:
+    levels = cfg.thrust_sequence
+    if cfg.guess.source:
+        try:
+            stored = load_solution(cfg.guess.source)
+        except SolutionFileError as exc:
+            raise ConfigError(cfg.path, "guess.from", "a readable stored solution",
+                              str(exc)) from None
+        if stored.thrust_levels != levels:
+            raise ConfigError(cfg.path, "guess.from",
+                              f"a solution with the thrust sequence {levels}",
+                              stored.thrust_levels)
+        return guess_from_solution(model, grid, levels, stored, grid.weights), "stored solution"
+    g = cfg.guess
+    return (steady_guess(model, grid, levels, g.mach, g.period, g.amplitude, g.thrust_fraction,
+                         g.phase), "steady cruise")
+
+
+def solve(cfg: RunConfig, log=print) -> RunResult:
+    """Build and solve the NLP of a config; return the solution and its summary."""
+    t_start = time.perf_counter()
+    model = CruiseModel(cfg.parameters, cfg.earth)
+    grid = grid_of(cfg)
+    thrust = thrust_values(model, cfg.thrust_sequence)
+    guess, guess_kind = initial_guess(cfg, model, grid)
+    solver_opts = dict(cfg.solver)
+    stages = []
+    build_seconds = 0.0
+    if cfg.guess.fix_period_first and not cfg.guess.source:
+        # Period homotopy: a free-period NLP started far from an orbit tends to
+        # collapse the period (chattering towards steady cruise); with the period
+        # held at the guess's value it first finds an orbit of that period.
+        period = float(np.sum(guess.durations))
+        fixed = PeriodicCollocationNLP(model, grid, thrust, dict(cfg.bounds, period=(period, period)),
+                                       solver_opts)
+        build_seconds += fixed.build_seconds
+        first = fixed.solve(guess)
+        stages.append(("fixed period", first))
+        if first.success:
+            guess = Guess(first.durations, first.X, first.U, lam_g=first.lam_g[:fixed.n_defects],
+                          lam_x=first.lam_x)
+    nlp = PeriodicCollocationNLP(model, grid, thrust, cfg.bounds, solver_opts)
+    build_seconds += nlp.build_seconds
+    result = nlp.solve(guess)
+    stages.append(("free period", result))
+    stats = {
+        "iterations": int(sum(s.iterations for _, s in stages)),
+        "solve_seconds": float(sum(s.solve_seconds for _, s in stages)),
+        "build_seconds": float(build_seconds),
+        "stages": [{"stage": name, "status": s.status, "iterations": s.iterations,
+                    "solve_seconds": s.solve_seconds} for name, s in stages],
+        "ipopt_status": result.message,
+        "guess": guess_kind,
+    }
+    sol = OrbitSolution(
+        earth=cfg.earth, parameters=cfg.parameters.as_dict(), thrust_levels=cfg.thrust_sequence,
+        thrust=thrust, durations=result.durations, meshes=list(grid.phases), X=result.X,
+        U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
+        config_text=cfg.text)
+    summary = make_summary(model, sol, result, cfg)
+    summary["total_seconds"] = time.perf_counter() - t_start
+    return RunResult(sol, result, summary)
+
+
+def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg: RunConfig) -> dict:
+    d = diagnostics(model, sol)
+    ref = steady_reference(model, sol)
+    lower = cfg.bounds.get("phase_duration", (1e-4, 0))[0]
+    period_lo = cfg.bounds.get("period", (None, None))[0]
+    # The period collapsing onto its lower limit is chattering, not an orbit.
+    degenerate = bool(np.any(sol.durations <= lower * (1 + 1e-6))
+                      or (period_lo is not None and sol.period <= period_lo * (1 + 1e-6)))
+    return {
+        "status": sol.status,
+        "message": result.message,
+        "earth": sol.earth,
+        "J": sol.J,
+        "J_steady": ref.J,
+        "saving_percent": 100.0 * (1.0 - sol.J / ref.J),
+        "period": sol.period,
+        "phase_durations": [float(v) for v in sol.durations],
+        "thrust_sequence": list(sol.thrust_levels),
+        "peak_altitude_mach": d.peak_altitude_mach,
+        "min_specific_energy_bar": d.min_energy_bar,
+        "lambda_M_range": list(d.lambda_M_range),
+        "max_load_factor": d.max_load_factor,
+        "H_minus_J": d.H_minus_J,
+        "H_variation": d.H_variation,
+        "legendre_clebsch_min": float(d.H_uu.min()),
+        "switching_sign_consistent": d.switching_sign_ok,
+        "switching_function_at_switches": d.switching_at_switches,
+        "active_bounds": list(result.active_bounds),
+        "degenerate_period": degenerate,
+        "iterations": sol.stats["iterations"],
+        "solve_seconds": sol.stats["solve_seconds"],
+        "build_seconds": sol.stats["build_seconds"],
+        "stages": sol.stats["stages"],
+        "n_points": int(sol.grid.n),
+        "mesh": [{"segments": int(ph.fractions.size), "degree": [int(v) for v in ph.degrees]}
+                 for ph in sol.grid.phases],
+    }

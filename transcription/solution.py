@@ -1,0 +1,188 @@
+"""Stored orbit solutions: one versioned .npz format, written atomically.
+
+The file holds only numeric and string arrays (no pickles).  Per phase it
+keeps the mesh, the ranges and states of the state points (including the
+phase's end point), the controls at the collocation points and the costates
+at the state points.
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .mesh import OrbitGrid, PhaseMesh
+
+FORMAT_NAME = "periodic-cruise-solution"
+FORMAT_VERSION = 1
+
+
+class SolutionFileError(ValueError):
+    """A file that is missing, unreadable, truncated, foreign or of another version."""
+
+
+@dataclass
+class OrbitSolution:
+    """A periodic orbit on a collocation grid.
+
+    Attributes
+    ----------
+    earth : str
+        "flat" or "spherical".
+    parameters : dict
+        VehicleParameters values.
+    thrust_levels : list of str
+        "max" or "min" per phase.
+    thrust : ndarray, shape (P,)
+        Thrust per phase (lb).
+    durations : ndarray, shape (P,)
+        Phase durations, scaled range (-); the period is their sum.
+    meshes : list of PhaseMesh
+    X : ndarray, shape (3, n)
+        [h_bar, M, gamma] at the state points (cyclic).
+    U : ndarray, shape (1, n)
+        C_L at the collocation points.
+    lam : ndarray, shape (3, n)
+        Costates (paper convention) at the collocation points.
+    J : float
+        Fuel per range (lb/ft).
+    status : str
+    stats : dict
+        Solver statistics (iterations, seconds, ...).
+    config_text : str
+        The YAML that produced the run.
+    """
+
+    earth: str
+    parameters: dict
+    thrust_levels: list
+    thrust: np.ndarray
+    durations: np.ndarray
+    meshes: list
+    X: np.ndarray
+    U: np.ndarray
+    lam: np.ndarray
+    J: float
+    status: str = "optimal"
+    stats: dict = field(default_factory=dict)
+    config_text: str = ""
+
+    @property
+    def grid(self) -> OrbitGrid:
+        return OrbitGrid(tuple(self.meshes))
+
+    @property
+    def period(self) -> float:
+        return float(np.sum(self.durations))
+
+    def ranges(self) -> np.ndarray:
+        return self.grid.ranges(self.durations)
+
+
+def _phase_slices(grid: OrbitGrid):
+    k0 = 0
+    for ph in grid.phases:
+        yield slice(k0, k0 + ph.n_points)
+        k0 += ph.n_points
+
+
+def write_atomic(path: str, data: bytes) -> None:
+    """Write bytes to `path` through a temporary file and a rename."""
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=directory)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def solution_arrays(sol: OrbitSolution) -> dict:
+    """The arrays of the stored format."""
+    grid = sol.grid
+    r = grid.ranges(sol.durations)
+    n = grid.n
+    arrays = {
+        "format": np.array(FORMAT_NAME),
+        "format_version": np.array(FORMAT_VERSION),
+        "earth": np.array(sol.earth),
+        "parameters_json": np.array(json.dumps(sol.parameters, sort_keys=True)),
+        "stats_json": np.array(json.dumps(sol.stats, sort_keys=True, default=float)),
+        "config_yaml": np.array(sol.config_text),
+        "status": np.array(sol.status),
+        "thrust_levels": np.array(sol.thrust_levels),
+        "thrust": np.asarray(sol.thrust, float),
+        "phase_durations": np.asarray(sol.durations, float),
+        "J": np.array(float(sol.J)),
+        "n_phases": np.array(len(sol.meshes)),
+    }
+    starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
+    for p, sl in enumerate(_phase_slices(grid)):
+        end = sl.stop % n
+        arrays[f"phase{p}_mesh_fractions"] = grid.phases[p].fractions
+        arrays[f"phase{p}_mesh_degrees"] = grid.phases[p].degrees
+        arrays[f"phase{p}_range"] = np.append(r[sl], starts[p + 1])
+        arrays[f"phase{p}_states"] = np.hstack([sol.X[:, sl], sol.X[:, [end]]])
+        arrays[f"phase{p}_controls"] = sol.U[:, sl]
+        arrays[f"phase{p}_costates"] = np.hstack([sol.lam[:, sl], sol.lam[:, [end]]])
+    return arrays
+
+
+def save_solution(sol: OrbitSolution, path: str) -> None:
+    """Store a solution atomically (a failed write leaves any old file intact)."""
+    buf = io.BytesIO()
+    np.savez(buf, **solution_arrays(sol))
+    write_atomic(path, buf.getvalue())
+
+
+def load_solution(path: str) -> OrbitSolution:
+    """Read a stored solution; raise SolutionFileError with a one-line reason."""
+    if not os.path.exists(path):
+        raise SolutionFileError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise SolutionFileError(f"{path}: not a readable solution file ({type(exc).__name__})") from None
+    if "format" not in data or str(data["format"]) != FORMAT_NAME:
+        raise SolutionFileError(f"{path}: not a periodic-cruise solution (key 'format' missing or foreign)")
+    version = int(data.get("format_version", -1))
+    if version != FORMAT_VERSION:
+        raise SolutionFileError(
+            f"{path}: key 'format_version' is {version}, this program reads version {FORMAT_VERSION}")
+    try:
+        P = int(data["n_phases"])
+        meshes, X, U, lam = [], [], [], []
+        for p in range(P):
+            meshes.append(PhaseMesh(data[f"phase{p}_mesh_fractions"], data[f"phase{p}_mesh_degrees"]))
+            X.append(data[f"phase{p}_states"][:, :-1])
+            U.append(data[f"phase{p}_controls"])
+            lam.append(data[f"phase{p}_costates"][:, :-1])
+        sol = OrbitSolution(
+            earth=str(data["earth"]),
+            parameters=json.loads(str(data["parameters_json"])),
+            thrust_levels=[str(s) for s in data["thrust_levels"]],
+            thrust=np.asarray(data["thrust"], float),
+            durations=np.asarray(data["phase_durations"], float),
+            meshes=meshes, X=np.hstack(X), U=np.hstack(U), lam=np.hstack(lam),
+            J=float(data["J"]), status=str(data["status"]),
+            stats=json.loads(str(data["stats_json"])), config_text=str(data["config_yaml"]),
+        )
+    except KeyError as exc:
+        raise SolutionFileError(f"{path}: key {exc.args[0]!r} missing") from None
+    except (ValueError, IndexError, TypeError) as exc:
+        raise SolutionFileError(f"{path}: inconsistent solution arrays ({exc})") from None
+    if sol.X.shape[1] != sol.grid.n or sol.durations.shape != (P,) or sol.thrust.shape != (P,):
+        raise SolutionFileError(f"{path}: array sizes do not match the stored mesh")
+    return sol
