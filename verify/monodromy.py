@@ -1,0 +1,165 @@
+"""The monodromy matrix with jumps at the thrust switches, and its spectrum.
+
+At a switch the arc lengths of neighbouring extremals move so that H_T = 0
+stays true.  Linearizing y(r_i + dr_i) on both sides (own derivation; the
+printed Eq. 42 has lost a sign) gives
+
+    dr_i = -H_Ty dy^- / (H_Ty ydot^-),
+    Phi(r_i^+, r_i^-) = I + (ydot^+ - ydot^-) H_Ty / (H_Ty ydot^-),
+
+which maps the flow vector ydot^- onto ydot^+, so that ydot(0) is an
+eigenvector of the monodromy with eigenvalue 1 (tested).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .flow import integrate_arc
+from .hamiltonian import HamiltonianSystem, N_Y
+from .shooting import Orbit
+
+
+def jump_matrix(hs: HamiltonianSystem, y: np.ndarray, T_before: float, T_after: float) -> np.ndarray:
+    """Transition matrix across a thrust switch at y, shape (6, 6)."""
+    ydot_m = hs.dy(y, T_before)
+    ydot_p = hs.dy(y, T_after)
+    g = hs.switching_gradient(y)
+    return np.eye(N_Y) + np.outer(ydot_p - ydot_m, g) / (g @ ydot_m)
+
+
+@dataclass
+class Monodromy:
+    """Transition data of one period, starting just after the switch at r = 0.
+
+    Attributes
+    ----------
+    Phi : ndarray, shape (6, 6)
+        Monodromy Phi(r_p^+, 0^+), jumps included.
+    arc_Phis : list of ndarray (6, 6)
+        Transition matrix of each arc (no jumps).
+    jumps : list of ndarray (6, 6)
+        jumps[k] acts at the end of arc k (the last one at r_p = 0).
+    y_starts : list of ndarray (6,)
+        y at the start of each arc, and y(r_p) last.
+    flow : ndarray, shape (6,)
+        ydot(0^+).
+    """
+
+    Phi: np.ndarray
+    arc_Phis: list
+    jumps: list
+    y_starts: list
+    flow: np.ndarray
+
+
+def monodromy(hs: HamiltonianSystem, orbit: Orbit, **tol) -> Monodromy:
+    P = len(orbit.thrust)
+    y = orbit.y0
+    Phi = np.eye(N_Y)
+    arc_Phis, jumps, ys = [], [], [y]
+    for k in range(P):
+        arc = integrate_arc(hs, y, orbit.thrust[k], orbit.durations[k], variational=True, **tol)
+        y = arc.y
+        ys.append(y)
+        arc_Phis.append(arc.Phi)
+        Phi = arc.Phi @ Phi
+        if P > 1:
+            S = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P])
+            jumps.append(S)
+            Phi = S @ Phi
+    return Monodromy(Phi, arc_Phis, jumps, ys, hs.dy(orbit.y0, orbit.thrust[0]))
+
+
+def symplectic_defect(Phi: np.ndarray, K: np.ndarray) -> float:
+    """max |Phi^T K Phi - K|, zero for a symplectic matrix."""
+    return float(np.max(np.abs(Phi.T @ K @ Phi - K)))
+
+
+def flow_eigenvector_defect(mono: Monodromy) -> float:
+    """|Phi v - v| / |v| for the flow vector v = ydot(0)."""
+    v = mono.flow
+    return float(np.linalg.norm(mono.Phi @ v - v) / np.linalg.norm(v))
+
+
+@dataclass
+class Spectrum:
+    """Eigenvalues of the monodromy, sorted into the unity pair and the rest.
+
+    Attributes
+    ----------
+    eigenvalues : ndarray of complex, shape (6,)
+    unity_pair : ndarray of complex, shape (2,)
+        The two eigenvalues closest to 1.
+    others : ndarray of complex, shape (4,)
+    unity_deviation : float
+        max |mu - 1| over the unity pair.
+    reciprocal_defect : float
+        max over the others of min_j |mu_i mu_j - 1| (zero for reciprocal pairs).
+    min_distance_to_circle : float
+        min over the others of ||mu| - 1|.
+    min_separation : float
+        min distance between two of the others (zero for a repeated eigenvalue).
+    """
+
+    eigenvalues: np.ndarray
+    unity_pair: np.ndarray
+    others: np.ndarray
+    unity_deviation: float
+    reciprocal_defect: float
+    min_distance_to_circle: float
+    min_separation: float
+
+
+def spectrum(Phi: np.ndarray) -> Spectrum:
+    ev = np.linalg.eigvals(Phi)
+    order = np.argsort(np.abs(ev - 1.0))
+    unity, others = ev[order[:2]], ev[order[2:]]
+    others = others[np.argsort(-np.abs(others))]
+    recip = 0.0
+    for i, mu in enumerate(others):
+        rest = np.delete(others, i)
+        recip = max(recip, float(np.min(np.abs(mu * rest - 1.0))))
+    sep = min((abs(others[i] - others[j]) for i in range(len(others))
+               for j in range(i + 1, len(others))), default=np.inf)
+    return Spectrum(ev, unity, others, float(np.max(np.abs(unity - 1.0))), recip,
+                    float(np.min(np.abs(np.abs(others) - 1.0))) if others.size else np.inf,
+                    float(sep))
+
+
+def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 200, **tol):
+    """Phi(r, 0) on a dense grid over one period, jumps included.
+
+    Returns
+    -------
+    r : ndarray, shape (m,)
+    Phi : ndarray, shape (m, 6, 6)
+    arc : ndarray of int, shape (m,)
+        Arc of each point.  Each arc contributes its own start and end, so a
+        switch appears twice: before the jump (end of arc k) and after it
+        (start of arc k+1).
+    Phi_end : ndarray, shape (6, 6)
+        Phi(r_p^+, 0), the monodromy.
+    """
+    P = len(orbit.thrust)
+    y = orbit.y0
+    Phi0 = np.eye(N_Y)
+    r0 = 0.0
+    rs, Phis, arcs = [], [], []
+    for k in range(P):
+        L = orbit.durations[k]
+        t_eval = np.linspace(0.0, L, points_per_arc)
+        arc = integrate_arc(hs, y, orbit.thrust[k], L, variational=True, t_eval=t_eval, **tol)
+        Z = arc.samples
+        for j in range(Z.shape[1]):
+            Phi_loc = Z[N_Y:N_Y + N_Y * N_Y, j].reshape((N_Y, N_Y), order="F")
+            rs.append(r0 + t_eval[j])
+            Phis.append(Phi_loc @ Phi0)
+            arcs.append(k)
+        y = arc.y
+        Phi0 = arc.Phi @ Phi0
+        if P > 1:
+            Phi0 = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P]) @ Phi0
+        r0 += L
+    return np.array(rs), np.array(Phis), np.array(arcs), Phi0

@@ -1,0 +1,244 @@
+"""Multi-arc periodic shooting on the Hamiltonian system (Sec. IV).
+
+Unknowns w = [y(0), Delta_0, ..., Delta_{P-1}]: the state-costate at the
+switch into the first arc and the arc lengths.  Conditions:
+
+    y(r_p) - y(0) = 0                      closure (6)
+    H_T(y at the start of arc k) = 0       switches (P)
+    H(y(0)) - J = 0        (free period)   or  H(y(0)) - H_target = 0
+
+The closure block alone is rank deficient (the two unity eigenvalues of the
+monodromy); the switching condition at r = 0 fixes the point on the orbit
+and the H condition fixes the orbit in its family, so the stacked Jacobian
+has full column rank and the 2n+P+1 by 2n+P system is solved in the least
+squares sense (pseudo-inverse, as in the paper) by Gauss-Newton on exact
+sensitivities from the variational equation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .flow import integrate_arc
+from .hamiltonian import HamiltonianSystem, N_Y
+
+
+@dataclass
+class Orbit:
+    """A closed bang-bang extremal of the Hamiltonian system.
+
+    Attributes
+    ----------
+    y0 : ndarray, shape (6,)
+        State-costate at r = 0, just after the switch into arc 0.
+    durations : ndarray, shape (P,)
+        Arc lengths (scaled range).
+    thrust : ndarray, shape (P,)
+        Thrust of each arc (lb).
+    thrust_levels : list of str
+    J : float
+        Range-averaged cost (lb/ft).
+    H : float
+        Hamiltonian, constant along the orbit.
+    """
+
+    y0: np.ndarray
+    durations: np.ndarray
+    thrust: np.ndarray
+    thrust_levels: list
+    J: float = float("nan")
+    H: float = float("nan")
+
+    @property
+    def period(self) -> float:
+        return float(np.sum(self.durations))
+
+    @property
+    def switch_ranges(self) -> np.ndarray:
+        """Ranges of the switches at the ends of arcs 0..P-2, shape (P-1,)."""
+        return np.cumsum(self.durations)[:-1]
+
+
+@dataclass
+class Propagation:
+    """One pass around the orbit: arc-start points, transitions and costs."""
+
+    y_starts: list          # y at the start of each arc, plus y(r_p) last
+    Phis: list              # arc transition matrices (None without variational)
+    costs: list
+    cost_ys: list
+    nfev: int
+
+
+@dataclass
+class ShootingResult:
+    """Outcome of shooting (SciPy-style result object)."""
+
+    success: bool
+    message: str
+    orbit: Orbit
+    iterations: int
+    residual_norm: float
+    history: list = field(default_factory=list)
+    nfev: int = 0
+    jacobian: np.ndarray | None = None
+    residual: np.ndarray | None = None
+
+
+def propagate(hs: HamiltonianSystem, y0, durations, thrust, variational: bool, **tol) -> Propagation:
+    y = np.asarray(y0, float)
+    ys, Phis, costs, cost_ys, nfev = [y], [], [], [], 0
+    for length, T in zip(durations, thrust):
+        arc = integrate_arc(hs, y, T, length, variational=variational, **tol)
+        y = arc.y
+        ys.append(y)
+        Phis.append(arc.Phi)
+        costs.append(arc.cost)
+        cost_ys.append(arc.cost_y)
+        nfev += arc.nfev
+    return Propagation(ys, Phis, costs, cost_ys, nfev)
+
+
+def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target=None,
+                          anchor=None, want_jacobian=True, **tol):
+    """Shooting residual R(w) and its exact Jacobian dR/dw."""
+    P = len(thrust)
+    y0, durations = w[:N_Y], w[N_Y:]
+    if np.any(durations <= 0):
+        raise ValueError("non-positive arc length")
+    prop = propagate(hs, y0, durations, thrust, want_jacobian, **tol)
+    period = durations.sum()
+    Q = sum(prop.costs)
+    J = Q / period
+    H0 = hs.hamiltonian(y0, thrust[0])
+    # H_T is O(nu/a) ~ 1e-4; scaled by the thrust jump it is the jump in H across
+    # a switch, so its rows weigh like the others (unscaled, the Jacobian's
+    # condition number grows by 1e4 and Gauss-Newton stalls near 1e-6).
+    sw_scale = float(np.ptp(thrust)) if P > 1 else 1.0
+    R = [prop.y_starts[-1] - y0]
+    R.append(np.array([sw_scale * hs.switching(prop.y_starts[k]) for k in range(P)])
+             if P > 1 else np.zeros(0))
+    R.append(np.array([H0 - (J if H_target is None else H_target)]))
+    if anchor is not None:
+        R.append(np.array([y0[anchor[0]] - anchor[1]]))
+    R = np.concatenate(R)
+    if not want_jacobian:
+        return R, None, prop, J, H0
+    # Sensitivities of y at each arc start to y0 (G) and to each arc length (S).
+    n = N_Y + P
+    G = [np.eye(N_Y)]
+    for k in range(P):
+        G.append(prop.Phis[k] @ G[-1])
+    ydot_end = [hs.dy(prop.y_starts[k + 1], thrust[k]) for k in range(P)]
+
+    def dy_dDelta(k, j):
+        """d y_start[k] / d Delta_j (zero unless j < k)."""
+        if j >= k:
+            return np.zeros(N_Y)
+        v = ydot_end[j]
+        for m in range(j + 1, k):
+            v = prop.Phis[m] @ v
+        return v
+
+    def row_of(grad_y_at_k, k):
+        row = np.zeros(n)
+        row[:N_Y] = grad_y_at_k @ G[k]
+        for j in range(P):
+            row[N_Y + j] = grad_y_at_k @ dy_dDelta(k, j)
+        return row
+
+    rows = []
+    for i in range(N_Y):
+        e = np.zeros(N_Y)
+        e[i] = 1.0
+        r = row_of(e, P)
+        r[i] -= 1.0
+        rows.append(r)
+    if P > 1:
+        for k in range(P):
+            rows.append(row_of(sw_scale * hs.switching_gradient(prop.y_starts[k]), k))
+    # H(y0) - J: dJ/dw from the quadrature sensitivities.
+    dQ = np.zeros(n)
+    for k in range(P):
+        dQ[:N_Y] += prop.cost_ys[k] @ G[k]
+        for j in range(P):
+            dQ[N_Y + j] += prop.cost_ys[k] @ dy_dDelta(k, j)
+    for j in range(P):
+        dQ[N_Y + j] += float(hs.ell(prop.y_starts[j + 1], thrust[j]))
+    dJ = dQ / period
+    dJ[N_Y:] -= Q / period**2
+    rowH = np.zeros(n)
+    rowH[:N_Y] = np.asarray(hs.H_y(y0, thrust[0])).ravel()
+    if H_target is None:
+        rowH -= dJ
+    rows.append(rowH)
+    if anchor is not None:
+        r = np.zeros(n)
+        r[anchor[0]] = 1.0
+        rows.append(r)
+    return R, np.array(rows), prop, J, H0
+
+
+def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_target=None,
+          tol: float = 1e-13, max_iter: int = 40, **int_tol) -> ShootingResult:
+    """Close a bang-bang extremal by Gauss-Newton shooting.
+
+    Parameters
+    ----------
+    y0 : array_like, shape (6,)
+        Guess of y at the switch into arc 0 (e.g. from the direct solution).
+    durations : array_like, shape (P,)
+        Guess of the arc lengths.
+    thrust : array_like, shape (P,)
+    H_target : float, optional
+        Solve for the orbit with this H instead of the free-period H = J.
+    tol : float
+        Stop when the largest residual is below tol (scaled by the size of y).
+    """
+    thrust = np.asarray(thrust, float)
+    levels = list(thrust_levels) if thrust_levels is not None else [str(t) for t in thrust]
+    P = thrust.size
+    w = np.concatenate([np.asarray(y0, float), np.asarray(durations, float)])
+    anchor = (2, float(w[2])) if P == 1 else None
+    scale = max(1.0, np.max(np.abs(w[:N_Y])))
+    history = []
+    nfev = 0
+    R = Jac = None
+    message = "maximum iterations reached"
+    success = False
+    for it in range(max_iter + 1):
+        R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True, **int_tol)
+        nfev += prop.nfev
+        norm = float(np.max(np.abs(R)))
+        history.append(norm)
+        if norm <= tol * scale:
+            success, message = True, "converged"
+            break
+        if it == max_iter:
+            break
+        step = -np.linalg.lstsq(Jac, R, rcond=None)[0]
+        # Full Gauss-Newton steps converge here even when the first one raises the
+        # residual (the family direction is curved); damp only a step that blows up.
+        alpha = 1.0
+        for _ in range(12):
+            trial = w + alpha * step
+            if np.all(trial[N_Y:] > 0):
+                try:
+                    Rt = residual_and_jacobian(hs, trial, thrust, H_target, anchor, False,
+                                               **int_tol)[0]
+                    if np.all(np.isfinite(Rt)) and np.max(np.abs(Rt)) < max(1e3 * norm, 1e-8):
+                        break
+                except (RuntimeError, ValueError):
+                    pass
+            alpha *= 0.5
+        w = trial
+        if np.max(np.abs(alpha * step)) <= 1e-15 * scale:
+            message = "step below round-off before the residual met the tolerance"
+            R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True,
+                                                        **int_tol)
+            history.append(float(np.max(np.abs(R))))
+            break
+    orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(J), H=float(H0))
+    return ShootingResult(success, message, orbit, len(history) - 1, history[-1], history, nfev,
+                          Jac, R)

@@ -1,0 +1,285 @@
+"""The second-order sufficiency tests of Sec. II and the verdict.
+
+Conditions (Sec. II of the paper):
+  (i)   first-order conditions (5)-(7) hold and H_{C_L C_L} > 0;
+  (ii)  a real, bounded, periodic, symmetric solution P of the Riccati
+        equation exists;
+  (iii) no monodromy eigenvalue is on the unit circle except the coupled
+        unity pair (d r_p / dH != 0);
+  (iv)  the eigenvalues off the unit circle are distinct;
+  (v)   J_{r_i r_i} > 0 at every switch (Eq. 47/51).
+
+All pass: locally_minimizing.  A failed necessary condition (Pontryagin's
+switching law, transversality H = J, the Legendre-Clebsch condition
+H_uu >= 0, or J_riri < 0 along a bounded periodic Riccati field): not_minimizing.
+Otherwise the sufficient test failed without a proof of the contrary:
+inconclusive.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .flow import integrate_arc
+from .hamiltonian import HamiltonianSystem, N_X, N_Y
+from .monodromy import (flow_eigenvector_defect, monodromy, spectrum, symplectic_defect,
+                        transition_grid)
+from .riccati import candidates, propagate_candidate
+from .shooting import Orbit, ShootingResult, residual_and_jacobian
+
+# Tolerances of the tests, each with the reason for its size.
+CLOSURE_TOL = 1e-10        # DOP853 at rtol 1e-13 reproduces y(r_p) to ~1e-12
+H_TOL = 1e-10              # relative; H is conserved to the integration tolerance
+CIRCLE_TOL = 1e-6          # simple eigenvalues are accurate to ~1e-10 here
+DISTINCT_TOL = 1e-6
+SYMMETRY_TOL = 1e-6
+
+
+@dataclass
+class OrbitCheck:
+    """An independent re-integration of the converged orbit (state only)."""
+
+    closure: float
+    J: float
+    H_variation: float
+    switch_residual: float
+    sign_consistent: bool
+    missed_switches: list
+    min_H_uu: float
+    r: np.ndarray
+    y: np.ndarray
+    arc: np.ndarray
+
+
+def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400) -> OrbitCheck:
+    """Integrate the orbit again on its own and test the switching law along it."""
+    P = len(orbit.thrust)
+    y = orbit.y0
+    r0, Q = 0.0, 0.0
+    rs, ys, arcs, Hs, Huu = [], [], [], [], []
+    missed, sign_ok, sw = [], True, []
+    T_hi = float(np.max(orbit.thrust))
+    for k in range(P):
+        L = orbit.durations[k]
+        t = np.linspace(0.0, L, samples_per_arc)
+        arc = integrate_arc(hs, y, orbit.thrust[k], L, t_eval=t)
+        Y = arc.samples[:N_Y]
+        HT = np.array([hs.switching(Y[:, j]) for j in range(Y.shape[1])])
+        inner = HT[1:-1]
+        want_negative = orbit.thrust[k] == T_hi and P > 1
+        bad = inner > 0 if want_negative else inner < 0
+        if P > 1 and np.any(bad):
+            sign_ok = False
+            missed += [float(r0 + t[1 + j]) for j in np.nonzero(np.diff(np.sign(inner)))[0]]
+        Hs += [hs.hamiltonian(Y[:, j], orbit.thrust[k]) for j in range(Y.shape[1])]
+        Huu += [float(hs.H_uu(Y[:, j], orbit.thrust[k])) for j in range(Y.shape[1])]
+        rs.append(r0 + t)
+        ys.append(Y)
+        arcs.append(np.full(t.size, k))
+        Q += arc.cost
+        y = arc.y
+        sw.append(abs(hs.switching(y)) * float(np.ptp(orbit.thrust)) if P > 1 else 0.0)
+        r0 += L
+    Hs = np.array(Hs)
+    J = Q / orbit.period
+    return OrbitCheck(
+        closure=float(np.max(np.abs(y - orbit.y0))), J=J,
+        H_variation=float((Hs.max() - Hs.min()) / abs(J)),
+        switch_residual=float(max(sw + [abs(hs.switching(orbit.y0)) * float(np.ptp(orbit.thrust))
+                                         if P > 1 else 0.0])),
+        sign_consistent=sign_ok, missed_switches=missed, min_H_uu=float(np.min(Huu)),
+        r=np.concatenate(rs), y=np.hstack(ys), arc=np.concatenate(arcs))
+
+
+def period_sensitivity(hs: HamiltonianSystem, orbit: Orbit) -> float:
+    """d r_p / dH along the family of orbits, from the fixed-H shooting Jacobian."""
+    w = np.concatenate([orbit.y0, orbit.durations])
+    anchor = (2, float(orbit.y0[2])) if len(orbit.thrust) == 1 else None
+    R, Jac, *_ = residual_and_jacobian(hs, w, orbit.thrust, H_target=orbit.H, anchor=anchor)
+    rhs = np.zeros(R.size)
+    rhs[N_Y + (len(orbit.thrust) if len(orbit.thrust) > 1 else 0)] = 1.0   # dR_H/dH_target = -1
+    dw = np.linalg.lstsq(Jac, rhs, rcond=None)[0]
+    return float(np.sum(dw[N_Y:]))
+
+
+def switch_curvature(hs: HamiltonianSystem, y: np.ndarray, T_before: float, T_after: float,
+                     P_after: np.ndarray) -> dict:
+    """J_{r_i r_i} of Eq. (47) and, independently, of Eq. (51), at one switch.
+
+    Eq. (47): Delta_T {[H_Tx + H_Tlam P+](f- - f+) + H_Ty ydot+},  Delta_T = T- - T+.
+    Eq. (51): [lam(f_x- - f_x+) + L_x- - L_x+] f- + (f- - f+)^T P+ (f- - f+)
+              - (f- - f+)^T [lam f_x+ + L_x+]^T.
+    """
+    dT = T_before - T_after
+    g = hs.switching_gradient(y)
+    H_Tx, H_Tl = g[:N_X], g[N_X:]
+    f_m = np.asarray(hs.f(y, T_before)).ravel()
+    f_p = np.asarray(hs.f(y, T_after)).ravel()
+    df = f_m - f_p
+    ydot_p = hs.dy(y, T_after)
+    eq47 = dT * ((H_Tx + H_Tl @ P_after) @ df + g @ ydot_p)
+    lam = y[N_X:]
+    fx_m, fx_p = np.asarray(hs.f_x(y, T_before)), np.asarray(hs.f_x(y, T_after))
+    Lx_m = np.asarray(hs.ell_x(y, T_before)).ravel()
+    Lx_p = np.asarray(hs.ell_x(y, T_after)).ravel()
+    eq51 = ((lam @ (fx_m - fx_p) + Lx_m - Lx_p) @ f_m + df @ P_after @ df
+            - df @ (lam @ fx_p + Lx_p))
+    return {"eq47": float(eq47), "eq51": float(eq51)}
+
+
+@dataclass
+class Verification:
+    """Everything `verify` found about one orbit (plain numbers, JSON-ready)."""
+
+    converged: bool
+    message: str
+    orbit: Orbit
+    report: dict = field(default_factory=dict)
+    riccati: list = field(default_factory=list)
+    transition: tuple | None = None
+
+
+def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool = True,
+                 grid_points_per_arc: int = 200) -> Verification:
+    """Run conditions (i)-(v) on a converged orbit and form the verdict."""
+    orbit = shot.orbit
+    P = len(orbit.thrust)
+    check = check_orbit(hs, orbit)
+    mono = monodromy(hs, orbit)
+    spec = spectrum(mono.Phi)
+    sym = symplectic_defect(mono.Phi, hs.K)
+    flow_def = flow_eigenvector_defect(mono)
+    drp_dH = period_sensitivity(hs, orbit)
+
+    r_grid, Phi_grid, arc_grid, Phi_end = transition_grid(hs, orbit, grid_points_per_arc)
+    cands = candidates(mono.Phi, spec.others, mono.flow[:, None])
+    for c in cands:
+        propagate_candidate(c, Phi_grid, r_grid, arc_grid, Phi_end)
+    good = [c for c in cands if c.real and c.symmetric and c.bounded]
+    real_sym = [c for c in cands if c.real and c.symmetric]
+    chosen = max(good, key=lambda c: c.min_graph_sigma) if good else (
+        max(real_sym, key=lambda c: c.min_graph_sigma) if real_sym else None)
+
+    # J_riri at each switch, with P(r_i^+) from the chosen candidate.
+    curv = []
+    if P > 1 and chosen is not None:
+        n = N_X
+        last_of_arc = [int(np.nonzero(arc_grid == k)[0][-1]) for k in range(P)]
+        for k in range(P):
+            y_sw = mono.y_starts[k + 1]
+            if k < P - 1:
+                Phi_plus = Phi_grid[last_of_arc[k] + 1]     # first point of the next arc
+            else:
+                Phi_plus = Phi_end
+            X1 = Phi_plus[:n, :n] + Phi_plus[:n, n:] @ chosen.P0
+            X2 = Phi_plus[n:, :n] + Phi_plus[n:, n:] @ chosen.P0
+            P_plus = X2 @ np.linalg.inv(X1)
+            val = switch_curvature(hs, y_sw, orbit.thrust[k], orbit.thrust[(k + 1) % P], P_plus)
+            curv.append({"switch": k, "range": float(np.sum(orbit.durations[:k + 1])),
+                         "from": orbit.thrust_levels[k], "to": orbit.thrust_levels[(k + 1) % P],
+                         "J_riri": val["eq47"], "J_riri_eq51": val["eq51"]})
+
+    H_minus_J = orbit.H - check.J
+    first_order_checks = {
+        "closure": check.closure,
+        "switch_residual": check.switch_residual,
+        "H_minus_J": H_minus_J if free_period else None,
+        "H_variation": check.H_variation,
+        "switching_law_holds": check.sign_consistent,
+        "missed_switches": check.missed_switches,
+    }
+    first_order_pass = bool(shot.success and check.closure <= CLOSURE_TOL
+                            and check.switch_residual <= CLOSURE_TOL
+                            and check.H_variation <= H_TOL
+                            and (not free_period or abs(H_minus_J) <= H_TOL * abs(check.J))
+                            and check.sign_consistent)
+    lc_pass = check.min_H_uu > 0
+    coupled = np.isfinite(drp_dH) and abs(drp_dH) > 1e-8
+    circle_pass = bool(spec.min_distance_to_circle > CIRCLE_TOL and coupled)
+    distinct_pass = bool(spec.min_separation > DISTINCT_TOL)
+    riccati_pass = bool(good)
+    curvature_pass = bool(P == 1 or (curv and all(c["J_riri"] > 0 for c in curv)))
+
+    conditions = {
+        "first_order": dict(first_order_checks, **{"pass": first_order_pass}),
+        "legendre_clebsch": {"pass": bool(lc_pass), "min_H_CL_CL": check.min_H_uu},
+        "riccati": {
+            "pass": riccati_pass,
+            "chosen": chosen.describe() if chosen else None,
+            "min_sigma_X1": chosen.min_sigma_X1 if chosen else None,
+            "min_graph_sigma": chosen.min_graph_sigma if chosen else None,
+            "det_sign_changes": chosen.det_sign_changes if chosen else None,
+            "max_norm_P": chosen.max_norm_P if chosen else None,
+            "symmetry_defect": chosen.symmetry_defect if chosen else None,
+            "residual_eq16": chosen.residual if chosen else None,
+            "periodicity_defect": chosen.periodicity_defect if chosen else None,
+            "candidates_tried": len(cands),
+        },
+        "eigenvalues_off_unit_circle": {
+            "pass": circle_pass,
+            "min_distance_to_unit_circle": spec.min_distance_to_circle,
+            "unity_pair_deviation": spec.unity_deviation,
+            "d_period_d_H": drp_dH,
+        },
+        "eigenvalues_distinct": {"pass": distinct_pass, "min_separation": spec.min_separation},
+        "switch_curvature": {"pass": curvature_pass,
+                             "values": [c["J_riri"] for c in curv],
+                             "with_bounded_P": riccati_pass},
+    }
+
+    necessary_failures = []
+    if not check.sign_consistent:
+        necessary_failures.append("the switching function changes sign inside an arc (Pontryagin)")
+    if free_period and abs(H_minus_J) > 1e-6 * abs(check.J):
+        necessary_failures.append(f"transversality H = J fails (H - J = {H_minus_J:.3e})")
+    if check.min_H_uu < 0:
+        necessary_failures.append(f"Legendre-Clebsch fails (min H_CLCL = {check.min_H_uu:.3e} < 0)")
+    if riccati_pass and not curvature_pass:
+        necessary_failures.append("J_riri < 0 along a bounded periodic Riccati solution")
+    failed = [k for k, v in conditions.items() if not v["pass"]]
+    if not shot.success:
+        verdict, reason = "inconclusive", f"shooting did not converge: {shot.message}"
+    elif necessary_failures:
+        verdict, reason = "not_minimizing", "; ".join(necessary_failures)
+    elif not failed:
+        verdict, reason = "locally_minimizing", "conditions (i)-(v) hold"
+    else:
+        verdict, reason = "inconclusive", "sufficient condition(s) fail: " + ", ".join(failed)
+
+    report = {
+        "converged": bool(shot.success),
+        "message": shot.message,
+        "shooting_iterations": shot.iterations,
+        "shooting_history": shot.history,
+        "closure": check.closure,
+        "switch_residual": check.switch_residual,
+        "H_minus_J": H_minus_J,
+        "H": orbit.H,
+        "J": check.J,
+        "J_shooting": orbit.J,
+        "period": orbit.period,
+        "switch_ranges": [float(v) for v in np.cumsum(orbit.durations)[:-1]],
+        "arc_lengths": [float(v) for v in orbit.durations],
+        "thrust_sequence": list(orbit.thrust_levels),
+        "y0": [float(v) for v in orbit.y0],
+        "symplectic_defect": sym,
+        "flow_eigenvector_defect": flow_def,
+        "eigenvalues": [[float(z.real), float(z.imag)] for z in spec.eigenvalues],
+        "unity_pair": [[float(z.real), float(z.imag)] for z in spec.unity_pair],
+        "reciprocal_defect": spec.reciprocal_defect,
+        "d_period_d_H": drp_dH,
+        "conditions": conditions,
+        "switch_curvature": curv,
+        "riccati_candidates": [
+            {"eigenvalues": c.describe(), "real": c.real, "graph": c.P0 is not None,
+             "symmetry_defect": c.symmetry_defect if c.P0 is not None else None,
+             "residual_eq16": c.residual if c.P0 is not None else None,
+             "bounded": c.bounded, "min_graph_sigma": c.min_graph_sigma if c.P0 is not None else None,
+             "det_sign_changes": c.det_sign_changes}
+            for c in cands],
+        "verdict": verdict,
+        "reason": reason,
+    }
+    return Verification(bool(shot.success), shot.message, orbit, report, cands,
+                        (r_grid, Phi_grid, arc_grid, Phi_end))
