@@ -1,0 +1,77 @@
+"""Direct (collocation) against indirect (shooting) results on the same orbit."""
+from __future__ import annotations
+
+import numpy as np
+
+from transcription.mesh import interpolate_collocated
+from transcription.solution import OrbitSolution
+from .flow import integrate_arc
+from .hamiltonian import HamiltonianSystem, N_X
+from .shooting import Orbit
+
+
+def indirect_at(hs: HamiltonianSystem, orbit: Orbit, r_query: np.ndarray) -> np.ndarray:
+    """y of the indirect orbit at ranges r_query in [0, r_p], shape (6, q)."""
+    r_query = np.asarray(r_query, float)
+    out = np.empty((6, r_query.size))
+    starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
+    y = orbit.y0
+    for k in range(len(orbit.durations)):
+        L = orbit.durations[k]
+        last = k == len(orbit.durations) - 1
+        mask = (r_query >= starts[k]) & ((r_query <= starts[k + 1]) if last else (r_query < starts[k + 1]))
+        t = np.clip(r_query[mask] - starts[k], 0.0, L)
+        arc = integrate_arc(hs, y, orbit.thrust[k], L, dense=True)
+        if np.any(mask):
+            out[:, mask] = arc.dense(t)[:6]
+        y = arc.y
+    return out
+
+
+def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
+                       J_indirect: float, samples: int = 2000) -> dict:
+    """Relative differences of J, period, switch ranges, states and costates.
+
+    States: the collocation polynomials against the indirect orbit on a
+    uniform grid of the whole orbit, each component relative to its largest
+    magnitude.  Costates: the multiplier estimates at the collocation points
+    against the indirect costates at the same ranges, likewise.
+    """
+    period_i = orbit.period
+    r = np.linspace(0.0, period_i, samples)
+    # The direct grid is stretched arc by arc onto the indirect arc lengths, so
+    # the comparison is not polluted by the ~1e-8 difference of the switches.
+    def to_direct(rr):
+        out = np.empty_like(rr)
+        si = np.concatenate([[0.0], np.cumsum(orbit.durations)])
+        sd = np.concatenate([[0.0], np.cumsum(sol.durations)])
+        for k in range(len(orbit.durations)):
+            m = (rr >= si[k]) & (rr <= si[k + 1])
+            out[m] = sd[k] + (rr[m] - si[k]) * sol.durations[k] / orbit.durations[k]
+        return out
+
+    Y = indirect_at(hs, orbit, r)
+    Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r))
+    state_rel = np.max(np.abs(Xd - Y[:N_X]), axis=1) / np.max(np.abs(Y[:N_X]), axis=1)
+
+    r_nodes_d = sol.grid.ranges(sol.durations)
+    si = np.concatenate([[0.0], np.cumsum(orbit.durations)])
+    sd = np.concatenate([[0.0], np.cumsum(sol.durations)])
+    p = sol.grid.phase_index
+    r_nodes_i = si[p] + (r_nodes_d - sd[p]) * orbit.durations[p] / sol.durations[p]
+    Yn = indirect_at(hs, orbit, r_nodes_i)
+    costate_rel = np.max(np.abs(sol.lam - Yn[N_X:]), axis=1) / np.max(np.abs(Yn[N_X:]), axis=1)
+
+    sw_d = np.cumsum(sol.durations)[:-1]
+    sw_i = np.cumsum(orbit.durations)[:-1]
+    return {
+        "J": float(abs(sol.J - J_indirect) / abs(J_indirect)),
+        "period": float(abs(sol.period - period_i) / period_i),
+        "switch_ranges": float(np.max(np.abs(sw_d - sw_i)) / period_i) if sw_i.size else 0.0,
+        "arc_lengths": float(np.max(np.abs(sol.durations - orbit.durations) / orbit.durations)),
+        "states": float(np.max(state_rel)),
+        "states_by_component": {n: float(v) for n, v in zip(("h_bar", "M", "gamma"), state_rel)},
+        "costates": float(np.max(costate_rel)),
+        "costates_by_component": {n: float(v) for n, v in
+                                  zip(("lam_h", "lam_M", "lam_gamma"), costate_rel)},
+    }
