@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +17,24 @@ from problems import EARTH_MODELS, VehicleParameters
 from .nlp import DEFAULT_BOUNDS
 
 THRUST_LEVELS = ("max", "min")
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads 5e4 and 1e-12 as floats (YAML 1.2 style).
+
+    PyYAML follows YAML 1.1, where a float needs a dot ("5.0e4"); a config
+    that writes "T_max: 5e4" would otherwise get a string.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
 
 
 class ConfigError(ValueError):
@@ -239,7 +258,7 @@ def load_config(path: str) -> RunConfig:
         raise ConfigError(path, "<file>", "a readable UTF-8 YAML file",
                           type(exc).__name__, show_got=True) from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""

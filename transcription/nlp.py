@@ -133,7 +133,7 @@ class PeriodicCollocationNLP:
     """
 
     def __init__(self, model: CruiseModel, grid: OrbitGrid, thrust, bounds=None,
-                 ipopt_options=None):
+                 ipopt_options=None, warm_start: bool = False):
         t0 = time.perf_counter()
         thrust = np.asarray(thrust, dtype=float)
         if thrust.shape != (grid.n_phases,):
@@ -194,6 +194,12 @@ class PeriodicCollocationNLP:
             "ipopt.sb": "yes",
             "print_time": False,
         }
+        if warm_start:
+            # Start from the given primal-dual point with a small barrier, so that
+            # Ipopt does not push a converged solution back into the interior.
+            opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-8,
+                         "ipopt.warm_start_bound_push": 1e-9,
+                         "ipopt.warm_start_mult_bound_push": 1e-9})
         for key, value in (ipopt_options or {}).items():
             opts[key if key.startswith("ipopt.") or key in ("print_time",) else "ipopt." + key] = value
         self.solver = ca.nlpsol("periodic_cruise", "ipopt",

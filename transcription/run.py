@@ -115,7 +115,8 @@ def solve(cfg: RunConfig, log=print) -> RunResult:
         if first.success:
             guess = Guess(first.durations, first.X, first.U, lam_g=first.lam_g[:fixed.n_defects],
                           lam_x=first.lam_x)
-    nlp = PeriodicCollocationNLP(model, grid, thrust, cfg.bounds, solver_opts)
+    nlp = PeriodicCollocationNLP(model, grid, thrust, cfg.bounds, solver_opts,
+                                 warm_start=guess.lam_g is not None)
     build_seconds += nlp.build_seconds
     result = nlp.solve(guess)
     stages.append(("free period", result))

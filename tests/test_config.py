@@ -1,0 +1,120 @@
+"""Bad input to `optimize`: one-line errors naming the file and the key, exit code 2."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from transcription.cli import main as optimize_main
+from .conftest import FLAT_CONFIG, ROOT
+
+
+def base_config():
+    with open(FLAT_CONFIG) as fh:
+        return yaml.safe_load(fh)
+
+
+def run_bad(tmp_path, capsys, data=None, text=None, name="bad.yaml"):
+    path = tmp_path / name
+    if text is None:
+        text = yaml.safe_dump(data)
+    path.write_text(text)
+    code = optimize_main([str(path), "--out", str(tmp_path / "out"), "--no-plots"])
+    err = capsys.readouterr().err.strip()
+    return code, err, str(path)
+
+
+def mutate(**changes):
+    d = base_config()
+    for dotted, value in changes.items():
+        node = d
+        keys = dotted.split(".")
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+        if value is KeyError:
+            node.pop(keys[-1], None)
+        else:
+            node[keys[-1]] = value
+    return d
+
+
+CASES = [
+    ("unknown top key", mutate(colour="blue"), "'colour'"),
+    ("unknown nested key", mutate(**{"guess.speed": 3}), "guess.speed"),
+    ("unknown parameter", mutate(**{"problem.parameters.Wingspan": 3.0}), "problem.parameters.Wingspan"),
+    ("wrong type", mutate(**{"mesh.segments": "eight"}), "mesh.segments"),
+    ("float segments", mutate(**{"mesh.degree": 2.5}), "mesh.degree"),
+    ("negative parameter", mutate(**{"problem.parameters.W": -70000.0}), "problem.parameters.W"),
+    ("missing parameter value", mutate(**{"problem.parameters.S": None}), "problem.parameters.S"),
+    ("boolean parameter", mutate(**{"problem.parameters.nu": True}), "problem.parameters.nu"),
+    ("T_min above T_max", mutate(**{"problem.parameters.T_min": 6e4}), "problem.parameters"),
+    ("unknown thrust level", mutate(phases=["max", "half"]), "phases[1].thrust"),
+    ("empty phase list", mutate(phases=[]), "phases"),
+    ("missing phases", mutate(phases=KeyError), "phases"),
+    ("repeated arc", mutate(phases=["max", "max", "min"]), "phases[1].thrust"),
+    ("unknown earth", mutate(**{"problem.earth": "round"}), "problem.earth"),
+    ("bad bound", mutate(bounds={"M": [10, 4]}), "bounds.M"),
+    ("unknown bound", mutate(bounds={"altitude": [0, 1]}), "bounds.altitude"),
+    ("bad guess", mutate(**{"guess.period": -2.0}), "guess.period"),
+    ("bad fraction", mutate(**{"guess.thrust_fraction": 1.5}), "guess.thrust_fraction"),
+    ("bad solver option", mutate(**{"solver.max_iter": "lots"}), "solver.max_iter"),
+]
+
+
+@pytest.mark.parametrize("label,data,key", CASES, ids=[c[0] for c in CASES])
+def test_bad_config_gives_one_line_error(tmp_path, capsys, label, data, key):
+    code, err, path = run_bad(tmp_path, capsys, data)
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert path in err and key in err, err
+    assert not os.path.exists(tmp_path / "out" / "solution.npz")
+
+
+def test_not_a_mapping_and_invalid_yaml(tmp_path, capsys):
+    code, err, path = run_bad(tmp_path, capsys, text="- just\n- a list\n")
+    assert code == 2 and path in err and len(err.splitlines()) == 1
+    code, err, path = run_bad(tmp_path, capsys, text="phases: [max, min\n", name="broken.yaml")
+    assert code == 2 and "valid YAML" in err and len(err.splitlines()) == 1
+
+
+def test_missing_and_unreadable_file(tmp_path, capsys):
+    missing = tmp_path / "nope.yaml"
+    assert optimize_main([str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert str(missing) in err and len(err.strip().splitlines()) == 1
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00bad")
+    assert optimize_main([str(binary)]) == 2
+    err = capsys.readouterr().err
+    assert str(binary) in err and len(err.strip().splitlines()) == 1
+
+
+def test_guess_from_a_file_that_is_not_a_solution(tmp_path, capsys):
+    fake = tmp_path / "fake.npz"
+    np.savez(fake, something=np.arange(3))
+    code, err, path = run_bad(tmp_path, capsys, mutate(guess={"from": str(fake)}))
+    assert code == 2 and "guess.from" in err and len(err.splitlines()) == 1
+    text = tmp_path / "text.npz"
+    text.write_text("hello")
+    code, err, path = run_bad(tmp_path, capsys, mutate(guess={"from": str(text)}))
+    assert code == 2 and "guess.from" in err and len(err.splitlines()) == 1
+
+
+def test_console_script_prints_no_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("phases: [max, sideways]\n")
+    proc = subprocess.run([sys.executable, "-m", "transcription.cli", str(bad)], cwd=ROOT,
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "phases[1].thrust" in proc.stderr
+
+
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
+    from transcription.config import load_config
+    path = tmp_path / "exp.yaml"
+    path.write_text("phases: [max, min]\nproblem: {parameters: {T_max: 5e4, nu: 1e-1}}\n")
+    cfg = load_config(str(path))
+    assert cfg.parameters.T_max == 5e4 and cfg.parameters.nu == 0.1

@@ -1,0 +1,148 @@
+"""The direct optimizer on the paper's flat-Earth case."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from transcription.analysis import diagnostics, model_of
+from transcription.cli import main as optimize_main
+from transcription.config import load_config
+from transcription.run import solve
+from transcription.solution import load_solution, save_solution, write_atomic
+from .conftest import FLAT_CONFIG
+
+
+def test_flat_earth_orbit_matches_the_issue_targets(flat_run):
+    s = flat_run[0].summary
+    assert s["status"] == "optimal"
+    assert s["thrust_sequence"] == ["max", "min"]
+    assert 3.8 <= s["saving_percent"] <= 4.4
+    assert 6.25 <= s["peak_altitude_mach"] <= 6.50
+    lo, hi = s["lambda_M_range"]
+    assert -2.85 <= lo <= hi <= -2.20
+    assert 2.8 <= s["max_load_factor"] <= 3.6
+    assert s["active_bounds"] == []
+    assert not s["degenerate_period"]
+
+
+def test_hamiltonian_is_constant_and_equals_J(flat_run):
+    s = flat_run[0].summary
+    assert s["H_variation"] < 1e-6
+    assert abs(s["H_minus_J"]) < 1e-6
+    # Pontryagin: H_T < 0 on the max arc, > 0 on the coast, ~0 at the switches.
+    assert s["switching_sign_consistent"]
+    assert max(abs(v) for v in s["switching_function_at_switches"]) < 1e-8
+
+
+def test_summary_has_the_documented_keys(flat_run):
+    keys = {"status", "J", "J_steady", "saving_percent", "period", "phase_durations",
+            "thrust_sequence", "peak_altitude_mach", "lambda_M_range", "max_load_factor",
+            "H_minus_J", "H_variation", "active_bounds", "iterations", "solve_seconds"}
+    assert keys <= set(flat_run[0].summary)
+
+
+def test_mesh_doubling_changes_J_by_less_than_1e_8(flat_run):
+    base = flat_run[0].solution
+    cfg = load_config(FLAT_CONFIG)
+    cfg.solver["print_level"] = 0
+    for ph in cfg.phases:
+        ph.segments *= 2
+    fine = solve(cfg)
+    assert fine.summary["status"] == "optimal"
+    assert abs(fine.solution.J - base.J) / base.J < 1e-8
+
+
+def test_stored_solution_round_trips(flat_run, tmp_path):
+    sol = flat_run[0].solution
+    path = tmp_path / "s.npz"
+    save_solution(sol, str(path))
+    back = load_solution(str(path))
+    np.testing.assert_array_equal(back.X, sol.X)
+    np.testing.assert_array_equal(back.U, sol.U)
+    np.testing.assert_array_equal(back.lam, sol.lam)
+    np.testing.assert_array_equal(back.durations, sol.durations)
+    assert back.J == sol.J and back.thrust_levels == ["max", "min"]
+    with np.load(path, allow_pickle=False) as z:    # no pickles anywhere
+        assert int(z["format_version"]) == 1
+        ph0 = z["phase0_states"]
+        assert ph0.shape[0] == 3 and z["phase0_range"].shape == (ph0.shape[1],)
+
+
+def test_warm_start_from_stored_solution_on_a_new_mesh(flat_run, tmp_path):
+    _, path = flat_run
+    cfg_text = open(FLAT_CONFIG).read().replace("segments: 8", "segments: 6") + \
+        f"\n# warm start\n"
+    import yaml
+    data = yaml.safe_load(cfg_text)
+    data["guess"] = {"from": path}
+    data["solver"]["print_level"] = 0
+    cfg_path = tmp_path / "warm.yaml"
+    cfg_path.write_text(yaml.safe_dump(data))
+    res = solve(load_config(str(cfg_path)))
+    assert res.summary["status"] == "optimal"
+    assert res.summary["iterations"] < 15
+    assert abs(res.solution.J - flat_run[0].solution.J) / res.solution.J < 1e-8
+
+
+def test_optimize_command_writes_solution_summary_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = optimize_main([FLAT_CONFIG, "--out", str(out), "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "saving" in text and "peak-altitude Mach" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "optimal"
+    sol = load_solution(str(out / "solution.npz"))
+    assert sol.J == pytest.approx(summary["J"], rel=1e-15)
+    figs = sorted(os.listdir(out / "figures"))
+    assert figs == ["fig3_altitude_vs_mach.png", "fig4_gamma_vs_mach.png",
+                    "fig5_CL_vs_range.png", "fig6_load_vs_time.png"]
+    assert all((out / "figures" / f).stat().st_size > 10000 for f in figs)
+    assert not [f for f in os.listdir(out) if f.startswith(".tmp")]
+
+
+def test_failed_solve_keeps_the_earlier_solution(tmp_path, capsys, flat_run):
+    out = tmp_path / "run"
+    out.mkdir()
+    good = out / "solution.npz"
+    save_solution(flat_run[0].solution, str(good))
+    before = good.read_bytes()
+    import yaml
+    data = yaml.safe_load(open(FLAT_CONFIG))
+    data["solver"]["max_iter"] = 2
+    cfg = tmp_path / "short.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    code = optimize_main([str(cfg), "--out", str(out), "--no-plots", "--quiet"])
+    assert code == 1
+    assert good.read_bytes() == before
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "max_iterations"
+
+
+def test_atomic_write_leaves_old_file_on_failure(tmp_path, monkeypatch):
+    target = tmp_path / "file.bin"
+    target.write_bytes(b"old")
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    with pytest.raises(OSError):
+        write_atomic(str(target), b"new contents")
+    assert target.read_bytes() == b"old"
+    assert os.listdir(tmp_path) == ["file.bin"]
+
+
+def test_costates_from_multipliers_satisfy_the_control_law(flat_run):
+    """H_CL = 0 at every node with the rescaled multipliers lam = -r_p mu / w."""
+    sol = flat_run[0].solution
+    model = model_of(sol)
+    import casadi as ca
+    H_u = ca.Function("H_u", [model.x, model.u, model.lam, model.T],
+                      [ca.gradient(model.H, model.u)])
+    T = np.asarray(sol.thrust)[sol.grid.phase_index]
+    vals = np.array(H_u.map(sol.grid.n)(sol.X, sol.U, sol.lam, T[None, :])).ravel()
+    scale = np.max(np.abs(np.array(model.legendre_clebsch.map(sol.grid.n)(sol.X, sol.U, sol.lam,
+                                                                            T[None, :]))))
+    assert np.max(np.abs(vals)) / scale < 1e-8

@@ -1,0 +1,220 @@
+"""The indirect verifier on the flat-Earth optimum, and checks of its machinery."""
+import json
+import os
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from verify.cli import main as verify_main
+from verify.compare import direct_vs_indirect
+from verify.hamiltonian import N_Y
+from verify.monodromy import jump_matrix, monodromy, symplectic_defect, transition_grid
+from verify.riccati import candidates, riccati_rhs
+from verify.shooting import shoot
+from verify.sufficiency import period_sensitivity, verify_orbit
+
+
+def test_flat_optimum_closes_to_machine_precision(flat_verification):
+    r = flat_verification.report
+    assert r["converged"]
+    assert r["closure"] <= 1e-12
+    assert r["switch_residual"] <= 1e-12
+    assert abs(r["H_minus_J"]) <= 1e-12
+    assert r["conditions"]["first_order"]["H_variation"] <= 1e-11
+
+
+def test_monodromy_invariants(flat_verification):
+    r = flat_verification.report
+    assert r["symplectic_defect"] <= 1e-10
+    assert r["flow_eigenvector_defect"] <= 1e-9
+    assert all(abs(complex(*z) - 1) < 1e-4 for z in r["unity_pair"])
+    assert r["reciprocal_defect"] < 1e-8
+    assert abs(r["d_period_d_H"]) > 1.0
+
+
+def test_flat_optimum_is_locally_minimizing(flat_verification):
+    r = flat_verification.report
+    assert r["verdict"] == "locally_minimizing", r["reason"]
+    assert all(c["pass"] for c in r["conditions"].values())
+    # Eq. (47) and Eq. (51) are independent code paths for J_riri.
+    for c in r["switch_curvature"]:
+        assert c["J_riri"] == pytest.approx(c["J_riri_eq51"], rel=1e-10)
+        assert c["J_riri"] > 0
+
+
+def test_direct_and_indirect_agree(flat_run, flat_system, flat_shot, flat_verification):
+    d = direct_vs_indirect(flat_system, flat_run[0].solution, flat_shot.orbit,
+                           flat_verification.report["J"])
+    # Measured on the 8x8 mesh: J 2e-14, period 1e-8, switches 4e-9, states 1e-8,
+    # costates 1.3e-7 (see the closing note of issue 3); the bounds leave margin
+    # for other BLAS builds but fail on a real regression.
+    assert d["J"] < 1e-8
+    assert d["period"] < 1e-5 and d["switch_ranges"] < 1e-5
+    assert d["states"] < 1e-5
+    assert d["costates"] < 1e-3
+
+
+def _switched_flow(hs, orbit, y0, rp):
+    """y(r_p) of the trajectory from y0 with switches found by H_T = 0 (events)."""
+    T_hi, T_lo = max(orbit.thrust), min(orbit.thrust)
+    y, r, k = np.asarray(y0, float), 0.0, 0
+    while r < rp - 1e-15:
+        T = orbit.thrust[k % len(orbit.thrust)]
+        fun = lambda t, z, T=T: hs.dy(z, T)
+        ev = lambda t, z: hs.switching(z)
+        ev.terminal = True
+        ev.direction = 1.0 if T == T_hi else -1.0
+        sol = solve_ivp(fun, (0.0, rp - r), y, method="DOP853", rtol=3e-14, atol=3e-14, events=ev)
+        t_end = sol.t[-1]
+        # Skip an event at the very start (we start on the switching surface).
+        if sol.status == 1 and t_end < 1e-9:
+            sol = solve_ivp(fun, (1e-9, rp - r), hs.dy(y, T) * 1e-9 + y, method="DOP853",
+                            rtol=3e-14, atol=3e-14, events=ev)
+            t_end = sol.t[-1]
+        y = sol.y[:, -1]
+        r += t_end
+        k += 1
+    return y
+
+
+def test_monodromy_agrees_with_finite_differences_of_the_flow_map(flat_system, flat_shot):
+    hs, orbit = flat_system, flat_shot.orbit
+    mono = monodromy(hs, orbit)
+    # Start half way along the first arc, so the perturbed switches are found by events.
+    r_start = 0.5 * orbit.durations[0]
+    from verify.flow import integrate_arc
+    first = integrate_arc(hs, orbit.y0, orbit.thrust[0], r_start, variational=True)
+    y_mid = first.y
+    # Monodromy based at r_start: conjugate by the first half arc.
+    Phi_mid = first.Phi @ mono.Phi @ np.linalg.inv(first.Phi)
+    eps = 1e-6
+    FD = np.zeros((N_Y, N_Y))
+    shifted = type(orbit)(y_mid, np.array([orbit.durations[0] - r_start, orbit.durations[1],
+                                           r_start]), np.array([orbit.thrust[0], orbit.thrust[1],
+                                                                orbit.thrust[0]]), [])
+    for i in range(N_Y):
+        e = np.zeros(N_Y)
+        e[i] = eps * max(1.0, abs(y_mid[i]))
+        yp = _switched_flow(hs, shifted, y_mid + e, orbit.period)
+        ym = _switched_flow(hs, shifted, y_mid - e, orbit.period)
+        FD[:, i] = (yp - ym) / (2 * e[i])
+    rel = np.max(np.abs(FD - Phi_mid)) / np.max(np.abs(Phi_mid))
+    assert rel < 1e-6, rel
+
+
+def test_jump_matrix_maps_flow_vectors_and_is_symplectic(flat_system, flat_shot):
+    hs, orbit = flat_system, flat_shot.orbit
+    mono = monodromy(hs, orbit)
+    y_sw = mono.y_starts[1]
+    S = jump_matrix(hs, y_sw, orbit.thrust[0], orbit.thrust[1])
+    np.testing.assert_allclose(S @ hs.dy(y_sw, orbit.thrust[0]), hs.dy(y_sw, orbit.thrust[1]),
+                               rtol=0, atol=1e-12)
+    assert symplectic_defect(S, hs.K) < 1e-11
+
+
+def test_period_sensitivity_matches_neighbouring_orbits(flat_system, flat_shot):
+    hs, orbit = flat_system, flat_shot.orbit
+    dH = 2e-6
+    up = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, H_target=orbit.H + dH)
+    down = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, H_target=orbit.H - dH)
+    assert up.success and down.success
+    fd = (up.orbit.period - down.orbit.period) / (2 * dH)
+    assert period_sensitivity(hs, orbit) == pytest.approx(fd, rel=1e-4)
+
+
+def test_riccati_P_solves_the_riccati_equation_along_the_orbit(flat_system, flat_shot,
+                                                                 flat_verification):
+    hs, orbit = flat_system, flat_shot.orbit
+    r, Phis, arcs, _ = flat_verification.transition
+    cand = [c for c in flat_verification.riccati if c.real and c.symmetric and c.bounded][0]
+    n = 3
+    P = np.array([(F[n:, :n] + F[n:, n:] @ cand.P0) @ np.linalg.inv(F[:n, :n] + F[:n, n:] @ cand.P0)
+                  for F in Phis])
+    # Symmetric all along, and P' = -PA - A^T P - PBP + C by central differences inside arc 0.
+    assert max(np.max(np.abs(p - p.T)) / np.max(np.abs(p)) for p in P) < 1e-8
+    idx = np.nonzero(arcs == 0)[0][5:-5:20]
+    y_arc = [None] * len(r)
+    from verify.flow import integrate_arc
+    for i in idx:
+        h = r[i + 1] - r[i]
+        dP = (P[i + 1] - P[i - 1]) / (2 * h)
+        y_i = integrate_arc(hs, orbit.y0, orbit.thrust[0], r[i]).y if r[i] > 0 else orbit.y0
+        rhs = riccati_rhs(P[i], np.asarray(hs.jac(y_i, orbit.thrust[0])))
+        assert np.max(np.abs(dP - rhs)) / np.max(np.abs(rhs)) < 1e-3
+
+
+def test_periodic_riccati_matches_scipy_care_for_constant_coefficients():
+    rng = np.random.default_rng(3)
+    n = 3
+    A = rng.normal(size=(n, n))
+    G = rng.normal(size=(n, 2))
+    B = G @ G.T
+    Cq = np.diag([1.0, 2.0, 0.5])
+    Hm = np.block([[A, B], [Cq, -A.T]])
+    Phi = sla.expm(Hm * 0.7)
+    ev = np.linalg.eigvals(Phi)
+    cands = candidates(Phi, ev)
+    stable = [c for c in cands if c.P0 is not None and all(abs(z) < 1 for z in c.chosen)]
+    assert len(stable) == 1
+    X = sla.solve_continuous_are(A, G, Cq, np.eye(2))
+    # delta lam = P delta x with P' = -PA - A^T P - PBP + C: the stable subspace gives P = -X.
+    np.testing.assert_allclose(stable[0].P0, -X, rtol=1e-9, atol=1e-10)
+    assert np.max(np.abs(riccati_rhs(stable[0].P0, Hm))) < 1e-9
+
+
+def test_non_optimal_orbit_of_the_family_is_not_called_minimizing(flat_system, flat_shot):
+    """An orbit of the same family with H != J fails transversality."""
+    hs, orbit = flat_system, flat_shot.orbit
+    other = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, orbit.thrust_levels,
+                  H_target=orbit.H + 5e-4)
+    assert other.success
+    ver = verify_orbit(hs, other)
+    assert ver.report["verdict"] == "not_minimizing"
+    assert "transversality" in ver.report["reason"]
+
+
+def test_verify_command_on_the_flat_solution(flat_run, tmp_path, capsys):
+    out = tmp_path / "v.json"
+    assert verify_main([flat_run[1], "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "verdict: locally_minimizing" in text
+    rep = json.loads(out.read_text())
+    for key in ("converged", "closure", "switch_residual", "H_minus_J", "symplectic_defect",
+                "flow_eigenvector_defect", "eigenvalues", "conditions", "switch_curvature",
+                "verdict", "J", "period", "switch_ranges", "direct_vs_indirect"):
+        assert key in rep
+    assert set(rep["conditions"]) == {"first_order", "legendre_clebsch", "riccati",
+                                      "eigenvalues_off_unit_circle", "eigenvalues_distinct",
+                                      "switch_curvature"}
+    assert all("pass" in v for v in rep["conditions"].values())
+    assert len(rep["eigenvalues"]) == 6 and all(len(z) == 2 for z in rep["eigenvalues"])
+
+
+def _bad_verify(path, capsys):
+    code = verify_main([str(path)])
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+def test_verify_rejects_bad_files(flat_run, tmp_path, capsys):
+    good = open(flat_run[1], "rb").read()
+    missing = tmp_path / "missing.npz"
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good[: len(good) // 2])
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, a=np.arange(4))
+    text = tmp_path / "text.npz"
+    text.write_text("not a solution")
+    with np.load(flat_run[1], allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    data["format_version"] = np.array(99)
+    other_version = tmp_path / "v99.npz"
+    np.savez(other_version, **data)
+    for path, word in [(missing, "no such file"), (truncated, "not a readable"),
+                       (foreign, "format"), (text, "not a readable"),
+                       (other_version, "format_version")]:
+        code, err = _bad_verify(path, capsys)
+        assert code == 2, path
+        assert len(err.splitlines()) == 1 and str(path) in err and word in err, err
