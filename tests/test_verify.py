@@ -121,7 +121,7 @@ def test_period_sensitivity_matches_neighbouring_orbits(flat_system, flat_shot):
     down = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, H_target=orbit.H - dH)
     assert up.success and down.success
     fd = (up.orbit.period - down.orbit.period) / (2 * dH)
-    assert period_sensitivity(hs, orbit) == pytest.approx(fd, rel=1e-4)
+    assert period_sensitivity(flat_shot) == pytest.approx(fd, rel=1e-4)
 
 
 def test_riccati_P_solves_the_riccati_equation_along_the_orbit(flat_system, flat_shot,

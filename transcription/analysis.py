@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from problems import CruiseModel, VehicleParameters, steady_cruise_at_energy
 from .mesh import interpolate_collocated
@@ -58,6 +57,7 @@ def hamiltonian_values(model: CruiseModel, sol: OrbitSolution):
 
 def peak_altitude_mach(sol: OrbitSolution, samples_per_segment: int = 40) -> float:
     """Mach number at the point of greatest altitude, where gamma = 0."""
+    from scipy.optimize import brentq   # imported here: it costs 0.3 s at start-up
     grid = sol.grid
     r = np.linspace(0.0, sol.period, samples_per_segment * len(list(grid.segments())) + 1)
     X = grid.interpolate(sol.X, sol.durations, r)

@@ -10,22 +10,23 @@ from .hamiltonian import HamiltonianSystem, N_X
 from .shooting import Orbit
 
 
-def indirect_at(hs: HamiltonianSystem, orbit: Orbit, r_query: np.ndarray) -> np.ndarray:
-    """y of the indirect orbit at ranges r_query in [0, r_p], shape (6, q)."""
-    r_query = np.asarray(r_query, float)
-    out = np.empty((6, r_query.size))
+def indirect_at(hs: HamiltonianSystem, orbit: Orbit, *r_queries: np.ndarray) -> list:
+    """y of the indirect orbit at ranges in [0, r_p]: one (6, q) array per query."""
+    queries = [np.asarray(r, float) for r in r_queries]
+    outs = [np.empty((6, r.size)) for r in queries]
     starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
     y = orbit.y0
-    for k in range(len(orbit.durations)):
+    P = len(orbit.durations)
+    for k in range(P):
         L = orbit.durations[k]
-        last = k == len(orbit.durations) - 1
-        mask = (r_query >= starts[k]) & ((r_query <= starts[k + 1]) if last else (r_query < starts[k + 1]))
-        t = np.clip(r_query[mask] - starts[k], 0.0, L)
         arc = integrate_arc(hs, y, orbit.thrust[k], L, dense=True)
-        if np.any(mask):
-            out[:, mask] = arc.dense(t)[:6]
+        for r, out in zip(queries, outs):
+            upper = (r <= starts[k + 1]) if k == P - 1 else (r < starts[k + 1])
+            mask = (r >= starts[k]) & upper
+            if np.any(mask):
+                out[:, mask] = arc.dense(np.clip(r[mask] - starts[k], 0.0, L))[:6]
         y = arc.y
-    return out
+    return outs
 
 
 def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
@@ -50,16 +51,15 @@ def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
             out[m] = sd[k] + (rr[m] - si[k]) * sol.durations[k] / orbit.durations[k]
         return out
 
-    Y = indirect_at(hs, orbit, r)
-    Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r))
-    state_rel = np.max(np.abs(Xd - Y[:N_X]), axis=1) / np.max(np.abs(Y[:N_X]), axis=1)
-
     r_nodes_d = sol.grid.ranges(sol.durations)
     si = np.concatenate([[0.0], np.cumsum(orbit.durations)])
     sd = np.concatenate([[0.0], np.cumsum(sol.durations)])
     p = sol.grid.phase_index
     r_nodes_i = si[p] + (r_nodes_d - sd[p]) * orbit.durations[p] / sol.durations[p]
-    Yn = indirect_at(hs, orbit, r_nodes_i)
+    Y, Yn = indirect_at(hs, orbit, r, r_nodes_i)
+    Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r))
+    state_rel = np.max(np.abs(Xd - Y[:N_X]), axis=1) / np.max(np.abs(Y[:N_X]), axis=1)
+
     costate_rel = np.max(np.abs(sol.lam - Yn[N_X:]), axis=1) / np.max(np.abs(Yn[N_X:]), axis=1)
 
     sw_d = np.cumsum(sol.durations)[:-1]

@@ -141,12 +141,14 @@ def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 2
         (start of arc k+1).
     Phi_end : ndarray, shape (6, 6)
         Phi(r_p^+, 0), the monodromy.
+    y_starts : list of ndarray (6,)
+        y at the start of each arc, and y(r_p) last.
     """
     P = len(orbit.thrust)
     y = orbit.y0
     Phi0 = np.eye(N_Y)
     r0 = 0.0
-    rs, Phis, arcs = [], [], []
+    rs, Phis, arcs, ys = [], [], [], [y]
     for k in range(P):
         L = orbit.durations[k]
         t_eval = np.linspace(0.0, L, points_per_arc)
@@ -158,8 +160,25 @@ def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 2
             Phis.append(Phi_loc @ Phi0)
             arcs.append(k)
         y = arc.y
+        ys.append(y)
         Phi0 = arc.Phi @ Phi0
         if P > 1:
             Phi0 = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P]) @ Phi0
         r0 += L
-    return np.array(rs), np.array(Phis), np.array(arcs), Phi0
+    return np.array(rs), np.array(Phis), np.array(arcs), Phi0, ys
+
+
+def monodromy_from_grid(hs: HamiltonianSystem, orbit: Orbit, Phi_grid, arc_grid, Phi_end,
+                        y_starts) -> Monodromy:
+    """The Monodromy record from a transition grid (no second integration)."""
+    P = len(orbit.thrust)
+    arc_Phis, jumps = [], []
+    prev = np.eye(N_Y)
+    for k in range(P):
+        end = Phi_grid[np.nonzero(arc_grid == k)[0][-1]]
+        arc_Phis.append(end @ np.linalg.inv(prev))
+        if P > 1:
+            S = jump_matrix(hs, y_starts[k + 1], orbit.thrust[k], orbit.thrust[(k + 1) % P])
+            jumps.append(S)
+            prev = S @ end
+    return Monodromy(Phi_end, arc_Phis, jumps, y_starts, hs.dy(orbit.y0, orbit.thrust[0]))

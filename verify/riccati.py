@@ -171,18 +171,18 @@ def propagate_candidate(cand: RiccatiCandidate, Phi_grid, r_grid, arc_index, swi
     if cand.P0 is None:
         return cand
     P0 = cand.P0
-    top = np.eye(n)
-    sig, gsig, norms, dets = [], [], [], []
-    for Phi in Phi_grid:
-        X1 = Phi[:n, :n] + Phi[:n, n:] @ P0
-        X2 = Phi[n:, :n] + Phi[n:, n:] @ P0
-        s = np.linalg.svd(X1, compute_uv=False)
-        sig.append(s[-1])
-        Q, _ = np.linalg.qr(np.vstack([X1, X2]))
-        gsig.append(np.linalg.svd(Q[:n], compute_uv=False)[-1])
-        dets.append(np.linalg.det(X1))
-        norms.append(np.linalg.norm(X2 @ np.linalg.inv(X1)) if s[-1] > 0 else np.inf)
-    dets = np.sign(dets)
+    X1 = Phi_grid[:, :n, :n] + Phi_grid[:, :n, n:] @ P0          # (m, n, n)
+    X2 = Phi_grid[:, n:, :n] + Phi_grid[:, n:, n:] @ P0
+    sig = np.linalg.svd(X1, compute_uv=False)[:, -1]
+    Q = np.linalg.qr(np.concatenate([X1, X2], axis=1))[0]        # (m, 2n, n)
+    gsig = np.linalg.svd(Q[:, :n, :], compute_uv=False)[:, -1]
+    dets = np.sign(np.linalg.det(X1))
+    try:
+        # |P(r)| = |(X1^T)^{-1} X2^T|; a singular X1 anywhere makes P unbounded.
+        norms = np.linalg.norm(np.linalg.solve(np.swapaxes(X1, 1, 2), np.swapaxes(X2, 1, 2)),
+                               axis=(1, 2))
+    except np.linalg.LinAlgError:
+        norms = np.array([np.inf])
     cand.min_sigma_X1 = float(np.min(sig))
     cand.min_graph_sigma = float(np.min(gsig))
     cand.max_norm_P = float(np.max(norms))

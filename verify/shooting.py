@@ -69,6 +69,7 @@ class Propagation:
     costs: list
     cost_ys: list
     nfev: int
+    dJ: np.ndarray | None = None   # dJ/dw, set with the Jacobian
 
 
 @dataclass
@@ -84,6 +85,16 @@ class ShootingResult:
     nfev: int = 0
     jacobian: np.ndarray | None = None
     residual: np.ndarray | None = None
+    dJ_dw: np.ndarray | None = None
+    H_target: float | None = None
+
+    def fixed_H_jacobian(self) -> np.ndarray:
+        """Jacobian of the fixed-H system (H(y0) - H_target) at the solution."""
+        Jac = self.jacobian.copy()
+        if self.H_target is None:
+            row = N_Y + (len(self.orbit.thrust) if len(self.orbit.thrust) > 1 else 0)
+            Jac[row] += self.dJ_dw
+        return Jac
 
 
 def propagate(hs: HamiltonianSystem, y0, durations, thrust, variational: bool, **tol) -> Propagation:
@@ -173,6 +184,7 @@ def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target
     if H_target is None:
         rowH -= dJ
     rows.append(rowH)
+    prop.dJ = dJ
     if anchor is not None:
         r = np.zeros(n)
         r[anchor[0]] = 1.0
@@ -241,4 +253,4 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
             break
     orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(J), H=float(H0))
     return ShootingResult(success, message, orbit, len(history) - 1, history[-1], history, nfev,
-                          Jac, R)
+                          Jac, R, prop.dJ, H_target)

@@ -23,8 +23,8 @@ import numpy as np
 
 from .flow import integrate_arc
 from .hamiltonian import HamiltonianSystem, N_X, N_Y
-from .monodromy import (flow_eigenvector_defect, monodromy, spectrum, symplectic_defect,
-                        transition_grid)
+from .monodromy import (flow_eigenvector_defect, monodromy_from_grid, spectrum,
+                        symplectic_defect, transition_grid)
 from .riccati import candidates, propagate_candidate
 from .shooting import Orbit, ShootingResult, residual_and_jacobian
 
@@ -65,15 +65,16 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400)
         t = np.linspace(0.0, L, samples_per_arc)
         arc = integrate_arc(hs, y, orbit.thrust[k], L, t_eval=t)
         Y = arc.samples[:N_Y]
-        HT = np.array([hs.switching(Y[:, j]) for j in range(Y.shape[1])])
+        m = Y.shape[1]
+        HT = np.asarray(hs.H_T.map(m)(Y)).ravel()
         inner = HT[1:-1]
         want_negative = orbit.thrust[k] == T_hi and P > 1
         bad = inner > 0 if want_negative else inner < 0
         if P > 1 and np.any(bad):
             sign_ok = False
             missed += [float(r0 + t[1 + j]) for j in np.nonzero(np.diff(np.sign(inner)))[0]]
-        Hs += [hs.hamiltonian(Y[:, j], orbit.thrust[k]) for j in range(Y.shape[1])]
-        Huu += [float(hs.H_uu(Y[:, j], orbit.thrust[k])) for j in range(Y.shape[1])]
+        Hs += list(np.asarray(hs.H.map(m)(Y, orbit.thrust[k])).ravel())
+        Huu += list(np.asarray(hs.H_uu.map(m)(Y, orbit.thrust[k])).ravel())
         rs.append(r0 + t)
         ys.append(Y)
         arcs.append(np.full(t.size, k))
@@ -92,13 +93,15 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400)
         r=np.concatenate(rs), y=np.hstack(ys), arc=np.concatenate(arcs))
 
 
-def period_sensitivity(hs: HamiltonianSystem, orbit: Orbit) -> float:
-    """d r_p / dH along the family of orbits, from the fixed-H shooting Jacobian."""
-    w = np.concatenate([orbit.y0, orbit.durations])
-    anchor = (2, float(orbit.y0[2])) if len(orbit.thrust) == 1 else None
-    R, Jac, *_ = residual_and_jacobian(hs, w, orbit.thrust, H_target=orbit.H, anchor=anchor)
-    rhs = np.zeros(R.size)
-    rhs[N_Y + (len(orbit.thrust) if len(orbit.thrust) > 1 else 0)] = 1.0   # dR_H/dH_target = -1
+def period_sensitivity(shot: ShootingResult) -> float:
+    """d r_p / dH along the family of orbits, from the fixed-H shooting Jacobian.
+
+    Differentiating R(w(H), H) = 0 with dR/dH_target = -e_H gives
+    Jac dw/dH = e_H, solved in the least-squares sense like the shooting.
+    """
+    Jac = shot.fixed_H_jacobian()
+    rhs = np.zeros(Jac.shape[0])
+    rhs[N_Y + (len(shot.orbit.thrust) if len(shot.orbit.thrust) > 1 else 0)] = 1.0
     dw = np.linalg.lstsq(Jac, rhs, rcond=None)[0]
     return float(np.sum(dw[N_Y:]))
 
@@ -146,13 +149,13 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
     orbit = shot.orbit
     P = len(orbit.thrust)
     check = check_orbit(hs, orbit)
-    mono = monodromy(hs, orbit)
+    r_grid, Phi_grid, arc_grid, Phi_end, y_starts = transition_grid(hs, orbit, grid_points_per_arc)
+    mono = monodromy_from_grid(hs, orbit, Phi_grid, arc_grid, Phi_end, y_starts)
     spec = spectrum(mono.Phi)
     sym = symplectic_defect(mono.Phi, hs.K)
     flow_def = flow_eigenvector_defect(mono)
-    drp_dH = period_sensitivity(hs, orbit)
+    drp_dH = period_sensitivity(shot)
 
-    r_grid, Phi_grid, arc_grid, Phi_end = transition_grid(hs, orbit, grid_points_per_arc)
     cands = candidates(mono.Phi, spec.others, mono.flow[:, None])
     for c in cands:
         propagate_candidate(c, Phi_grid, r_grid, arc_grid, Phi_end)
