@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from problems import CruiseModel, VehicleParameters, steady_cruise_at_energy
+from problems import CruiseModel, VehicleParameters, flat_steady_cost, steady_cruise_at_energy
 from .mesh import interpolate_collocated
 from .solution import OrbitSolution
 
@@ -77,12 +77,16 @@ def min_energy_bar(model: CruiseModel, sol: OrbitSolution, samples_per_segment: 
     return float(np.min(model.specific_energy_bar(X[0], X[1])))
 
 
-def steady_reference(model: CruiseModel, sol: OrbitSolution):
-    """Steady cruise at the orbit's minimum specific energy (Fig. 8's reference).
+def steady_reference(model: CruiseModel, sol: OrbitSolution) -> float:
+    """J of the steady cruise the orbit is compared with (lb/ft).
 
-    On the flat Earth every energy gives the same J_ss = nu D_min / a.
+    Flat Earth: J_ss = nu D_min / a, the same anywhere on the q* line (the
+    paper's 1.83 lb/ft).  Spherical Earth: the best steady cruise at the
+    orbit's minimum specific energy (the reference of the paper's Fig. 8).
     """
-    return steady_cruise_at_energy(model, min_energy_bar(model, sol))
+    if model.earth == "flat":
+        return flat_steady_cost(model)
+    return steady_cruise_at_energy(model, min_energy_bar(model, sol)).J
 
 
 def diagnostics(model: CruiseModel, sol: OrbitSolution) -> OrbitDiagnostics:

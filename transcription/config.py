@@ -15,6 +15,7 @@ import yaml
 
 from problems import EARTH_MODELS, VehicleParameters
 from .nlp import DEFAULT_BOUNDS
+from .refine import RefinementSettings
 
 THRUST_LEVELS = ("max", "min")
 
@@ -71,6 +72,15 @@ class GuessConfig:
 
 
 @dataclass
+class StructureConfig:
+    """The single-phase free-thrust NLP that finds the arcs (phases: auto)."""
+
+    segments: int = 24
+    degree: int = 5
+    min_arc_fraction: float = 0.02
+
+
+@dataclass
 class RunConfig:
     name: str
     path: str
@@ -82,13 +92,19 @@ class RunConfig:
     solver: dict
     plots: bool
     text: str = ""
+    auto_structure: bool = False
+    structure: StructureConfig = field(default_factory=StructureConfig)
+    mesh_segments: int = 8
+    mesh_degree: int = 8
+    refinement: RefinementSettings | None = None
 
     @property
     def thrust_sequence(self) -> list:
         return [ph.thrust for ph in self.phases]
 
 
-_TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output"}
+_TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output",
+             "structure"}
 _SOLVER_KEYS = {"tol": float, "acceptable_tol": float, "max_iter": int, "print_level": int,
                 "constr_viol_tol": float, "mu_strategy": str}
 _GUESS_KEYS = {"mach", "period", "amplitude", "thrust_fraction", "phase", "fix_period_first", "from"}
@@ -164,16 +180,48 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
         raise ConfigError(src, "problem.parameters", "consistent physical parameters",
                           str(exc), show_got=True) from None
 
-    mesh = _check_mapping(src, "mesh", data.get("mesh"), {"segments", "degree"})
+    mesh = _check_mapping(src, "mesh", data.get("mesh"),
+                          {"segments", "degree", "tolerance", "min_degree", "max_degree", "max_passes"})
     seg_default = _number(src, "mesh.segments", mesh.get("segments", 8), positive=True, integer=True)
     deg_default = _number(src, "mesh.degree", mesh.get("degree", 8), positive=True, integer=True)
+    refinement = None
+    if "tolerance" in mesh:
+        refinement = RefinementSettings(
+            tolerance=_number(src, "mesh.tolerance", mesh["tolerance"], positive=True))
+        for k in ("min_degree", "max_degree", "max_passes"):
+            if k in mesh:
+                setattr(refinement, k, _number(src, f"mesh.{k}", mesh[k], positive=True, integer=True))
+        if refinement.min_degree > refinement.max_degree:
+            raise ConfigError(src, "mesh.min_degree", f"at most mesh.max_degree = {refinement.max_degree}",
+                              refinement.min_degree)
+    else:
+        for k in ("min_degree", "max_degree", "max_passes"):
+            if k in mesh:
+                raise ConfigError(src, f"mesh.{k}", "mesh.tolerance to be set as well (refinement)",
+                                  mesh[k])
 
     if "phases" not in data:
-        raise ConfigError(src, "phases", "a list of thrust levels such as [max, min]", show_got=False)
+        raise ConfigError(src, "phases", "a list of thrust levels such as [max, min], or auto",
+                          show_got=False)
     raw_phases = data["phases"]
+    auto = raw_phases == "auto"
+    sc = StructureConfig()
+    raw_structure = _check_mapping(src, "structure", data.get("structure"),
+                                   {"segments", "degree", "min_arc_fraction"})
+    if raw_structure and not auto:
+        raise ConfigError(src, "structure", "phases: auto (structure detection settings)",
+                          show_got=False)
+    for k in ("segments", "degree"):
+        if k in raw_structure:
+            setattr(sc, k, _number(src, f"structure.{k}", raw_structure[k], positive=True, integer=True))
+    if "min_arc_fraction" in raw_structure:
+        sc.min_arc_fraction = _number(src, "structure.min_arc_fraction",
+                                      raw_structure["min_arc_fraction"], nonneg=True)
+    if auto:
+        raw_phases = ["max"]     # placeholder; the arcs are found at run time
     if not isinstance(raw_phases, list) or len(raw_phases) == 0:
-        raise ConfigError(src, "phases", "a non-empty list of thrust levels such as [max, min]",
-                          raw_phases)
+        raise ConfigError(src, "phases", "a non-empty list of thrust levels such as [max, min], "
+                          "or auto", raw_phases)
     phases = []
     for i, item in enumerate(raw_phases):
         key = f"phases[{i}]"
@@ -243,8 +291,13 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
 
-    return RunConfig(name=name, path=source, earth=earth, parameters=parameters, phases=phases,
-                     bounds=bounds, guess=guess, solver=solver, plots=plots)
+    if auto and guess.source:
+        raise ConfigError(src, "guess.from", "no stored solution with phases: auto "
+                          "(the structure is found from the steady-cruise guess)", show_got=False)
+    return RunConfig(name=name, path=source, earth=earth, parameters=parameters,
+                     phases=[] if auto else phases, bounds=bounds, guess=guess, solver=solver,
+                     plots=plots, auto_structure=auto, structure=sc, mesh_segments=seg_default,
+                     mesh_degree=deg_default, refinement=refinement)
 
 
 def load_config(path: str) -> RunConfig:

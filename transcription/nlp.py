@@ -96,6 +96,7 @@ class NLPResult:
     iterations: int
     build_seconds: float
     solve_seconds: float
+    T_nodes: np.ndarray | None = None
 
 
 def _status_word(return_status: str) -> str:
@@ -130,15 +131,28 @@ class PeriodicCollocationNLP:
         phase_duration (each a (lo, hi) pair) and period (lo, hi).
     ipopt_options : dict, optional
         Extra Ipopt options.
+    warm_start : bool
+        Use Ipopt's warm-start settings (the guess carries multipliers).
+    free_thrust : bool
+        Thrust becomes a bounded control T_min <= T <= T_max at every point
+        (the structure-detection problem); `thrust` is then ignored.  Its
+        variable is the fraction T/T_max, so that it is of order one.
+    anchor_gamma : bool
+        Impose gamma = 0 at the first point.  Fixes the phase of a
+        single-phase orbit, which is otherwise free (range invariance).
     """
 
     def __init__(self, model: CruiseModel, grid: OrbitGrid, thrust, bounds=None,
-                 ipopt_options=None, warm_start: bool = False):
+                 ipopt_options=None, warm_start: bool = False, free_thrust: bool = False,
+                 anchor_gamma: bool = False):
         t0 = time.perf_counter()
+        if free_thrust:
+            thrust = np.full(grid.n_phases, np.nan)
         thrust = np.asarray(thrust, dtype=float)
         if thrust.shape != (grid.n_phases,):
             raise ValueError(f"need one thrust per phase ({grid.n_phases}), got {thrust.shape}")
         self.model, self.grid, self.thrust = model, grid, thrust
+        self.free_thrust = free_thrust
         self.bounds = dict(DEFAULT_BOUNDS)
         for key, value in (bounds or {}).items():
             if key not in DEFAULT_BOUNDS and key != "period":
@@ -149,21 +163,26 @@ class PeriodicCollocationNLP:
             self.bounds[key] = (lo, hi)
         P, n = grid.n_phases, grid.n
 
+        n_u = 2 if free_thrust else 1
         durations = ca.MX.sym("durations", P)
         X = ca.MX.sym("X", 3, n)
-        U = ca.MX.sym("U", 1, n)
+        U = ca.MX.sym("U", n_u, n)
         z = ca.vertcat(durations, ca.vec(X), ca.vec(U))
         self._sizes = (P, n)
+        self.n_u = n_u
 
         # Per-point constants: the phase selector maps durations to dr/dtau.
         selector = np.zeros((n, P))
         selector[np.arange(n), grid.phase_index] = 0.5 * grid.segment_fraction
         dr_dtau = ca.mtimes(ca.DM(selector), durations).T          # (1, n)
-        T_row = ca.DM(thrust[grid.phase_index]).T                   # (1, n)
+        if free_thrust:
+            T_row = model.params.T_max * U[1, :]
+        else:
+            T_row = ca.DM(thrust[grid.phase_index]).T               # (1, n)
         f_map = model.dynamics.map(n)
         ell_map = model.running_cost.map(n)
-        F = f_map(X, U, T_row)                                       # (3, n)
-        ell = ell_map(X, U, T_row)                                   # (1, n)
+        F = f_map(X, U[0, :], T_row)                                 # (3, n)
+        ell = ell_map(X, U[0, :], T_row)                             # (1, n)
         Dt = ca.DM(grid.D.T.tocsc())                                # sparse (n, n)
         defects = ca.mtimes(X, Dt) - F * ca.repmat(dr_dtau, 3, 1)   # (3, n)
         period = ca.sum1(durations)
@@ -178,6 +197,10 @@ class PeriodicCollocationNLP:
             g.append(period)
             lbg.append([lo])
             ubg.append([hi])
+        if anchor_gamma:
+            g.append(X[2, 0])
+            lbg.append([0.0])
+            ubg.append([0.0])
         self._g_names = ["defects"] + (["period"] if "period" in self.bounds else [])
         self.n_defects = 3 * n
 
@@ -217,7 +240,7 @@ class PeriodicCollocationNLP:
         z = np.asarray(z, dtype=float).ravel()
         durations = z[:P]
         X = z[P:P + 3 * n].reshape((3, n), order="F")
-        U = z[P + 3 * n:].reshape((1, n), order="F")
+        U = z[P + 3 * n:].reshape((self.n_u, n), order="F")
         return durations, X, U
 
     def _variable_bounds(self):
@@ -225,8 +248,11 @@ class PeriodicCollocationNLP:
         b = self.bounds
         lo_x = np.array([b[k][0] for k in STATE_BOUND_KEYS])[:, None] * np.ones((1, n))
         hi_x = np.array([b[k][1] for k in STATE_BOUND_KEYS])[:, None] * np.ones((1, n))
-        lo_u = np.full((1, n), b["C_L"][0])
-        hi_u = np.full((1, n), b["C_L"][1])
+        lo_u = np.full((self.n_u, n), b["C_L"][0])
+        hi_u = np.full((self.n_u, n), b["C_L"][1])
+        if self.free_thrust:
+            p = self.model.params
+            lo_u[1], hi_u[1] = p.T_min / p.T_max, 1.0
         lo_d = np.full(P, b["phase_duration"][0])
         hi_d = np.full(P, b["phase_duration"][1])
         return self.pack(lo_d, lo_x, lo_u), self.pack(hi_d, hi_x, hi_u)
@@ -249,7 +275,10 @@ class PeriodicCollocationNLP:
         z = np.asarray(sol["x"]).ravel()
         lam_g = np.asarray(sol["lam_g"]).ravel()
         lam_x = np.asarray(sol["lam_x"]).ravel()
-        durations, X, U = self.unpack(z)
+        durations, X, U_all = self.unpack(z)
+        U = U_all[:1]
+        T_nodes = (self.model.params.T_max * U_all[1] if self.free_thrust
+                   else self.thrust[self.grid.phase_index])
         period = durations.sum()
         mu = lam_g[: self.n_defects].reshape((3, self.grid.n), order="F")
         lam = -period * mu / self.grid.weights[None, :]
@@ -259,7 +288,7 @@ class PeriodicCollocationNLP:
             message=str(stats.get("return_status", "")),
             J=float(sol["f"]),
             durations=durations, thrust=self.thrust.copy(), X=X, U=U, lam=lam,
-            lam_g=lam_g, lam_x=lam_x,
+            lam_g=lam_g, lam_x=lam_x, T_nodes=T_nodes,
             active_bounds=self.active_bounds(z, lam_x, lam_g),
             iterations=int(stats.get("iter_count", -1)),
             build_seconds=self.build_seconds, solve_seconds=solve_seconds,
@@ -268,11 +297,15 @@ class PeriodicCollocationNLP:
     def active_bounds(self, z, lam_x, lam_g, tol=1e-7) -> list:
         """Names of the bounds that bind at z (multiplier not zero, value at the bound)."""
         P, n = self._sizes
+        # Thrust at its bounds is the expected bang-bang behaviour, not a path bound.
+        u_names = ["C_L", "thrust"] if self.free_thrust else ["C_L"]
         names = (["phase_duration"] * P + [k for _ in range(n) for k in STATE_BOUND_KEYS]
-                 + ["C_L"] * n)
+                 + [k for _ in range(n) for k in u_names])
         active = []
         scale = max(1.0, np.max(np.abs(lam_x)))
         for i, name in enumerate(names):
+            if name == "thrust":
+                continue
             span = self.ubx[i] - self.lbx[i]
             at_lo = z[i] - self.lbx[i] <= tol * max(1.0, span)
             at_hi = self.ubx[i] - z[i] <= tol * max(1.0, span)
@@ -283,6 +316,6 @@ class PeriodicCollocationNLP:
         if "period" in self.bounds:
             lo, hi = self.bounds["period"]
             r = z[:P].sum()
-            if abs(lam_g[-1]) > 1e-10 and (r - lo <= tol * max(1, hi - lo) or hi - r <= tol * max(1, hi - lo)):
+            if abs(lam_g[self.n_defects]) > 1e-10 and (r - lo <= tol * max(1, hi - lo) or hi - r <= tol * max(1, hi - lo)):
                 active.append(f"period {'lower' if r - lo <= tol * max(1, hi - lo) else 'upper'}")
         return active

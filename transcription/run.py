@@ -11,7 +11,9 @@ from .analysis import diagnostics, steady_reference
 from .config import ConfigError, RunConfig
 from .mesh import OrbitGrid, PhaseMesh, interpolate_collocated
 from .nlp import Guess, NLPResult, PeriodicCollocationNLP
+from .refine import refine, segment_errors
 from .solution import OrbitSolution, SolutionFileError, load_solution
+from .structure import rotated_guess, structure_from_solution
 
 
 def grid_of(cfg: RunConfig) -> OrbitGrid:
@@ -92,51 +94,163 @@ def initial_guess(cfg: RunConfig, model: CruiseModel, grid: OrbitGrid) -> tuple[
                          g.phase), "steady cruise")
 
 
-def solve(cfg: RunConfig, log=print) -> RunResult:
-    """Build and solve the NLP of a config; return the solution and its summary."""
-    t_start = time.perf_counter()
-    model = CruiseModel(cfg.parameters, cfg.earth)
-    grid = grid_of(cfg)
-    thrust = thrust_values(model, cfg.thrust_sequence)
-    guess, guess_kind = initial_guess(cfg, model, grid)
+def _solve_free_period(model, grid, thrust, cfg: RunConfig, guess: Guess, stages: list,
+                       free_thrust: bool = False, anchor_gamma: bool = False) -> tuple:
+    """The period homotopy (if asked for) and the free-period solve."""
     solver_opts = dict(cfg.solver)
-    stages = []
-    build_seconds = 0.0
-    if cfg.guess.fix_period_first and not cfg.guess.source:
+    build = 0.0
+    if cfg.guess.fix_period_first and guess.lam_g is None:
         # Period homotopy: a free-period NLP started far from an orbit tends to
         # collapse the period (chattering towards steady cruise); with the period
         # held at the guess's value it first finds an orbit of that period.
         period = float(np.sum(guess.durations))
         fixed = PeriodicCollocationNLP(model, grid, thrust, dict(cfg.bounds, period=(period, period)),
-                                       solver_opts)
-        build_seconds += fixed.build_seconds
+                                       solver_opts, free_thrust=free_thrust,
+                                       anchor_gamma=anchor_gamma)
+        build += fixed.build_seconds
         first = fixed.solve(guess)
         stages.append(("fixed period", first))
         if first.success:
-            guess = Guess(first.durations, first.X, first.U, lam_g=first.lam_g[:fixed.n_defects],
+            U = first.U if not free_thrust else np.vstack([first.U, first.T_nodes[None, :]
+                                                           / model.params.T_max])
+            guess = Guess(first.durations, first.X, U, lam_g=first.lam_g[:fixed.n_defects],
                           lam_x=first.lam_x)
     nlp = PeriodicCollocationNLP(model, grid, thrust, cfg.bounds, solver_opts,
-                                 warm_start=guess.lam_g is not None)
-    build_seconds += nlp.build_seconds
+                                 warm_start=guess.lam_g is not None, free_thrust=free_thrust,
+                                 anchor_gamma=anchor_gamma)
+    build += nlp.build_seconds
     result = nlp.solve(guess)
-    stages.append(("free period", result))
+    stages.append(("free period" + (", free thrust" if free_thrust else ""), result))
+    return result, build
+
+
+def detect(cfg: RunConfig, model: CruiseModel, stages: list):
+    """Structure detection: the single-phase free-thrust NLP and its arcs."""
+    sc = cfg.structure
+    grid = OrbitGrid((PhaseMesh.uniform(sc.segments, sc.degree),))
+    g = cfg.guess
+    # gamma(0) = 0 anchors the phase: put the crest of the guess at r = 0.
+    base = steady_guess(model, grid, ["max"], g.mach, g.period, g.amplitude, g.thrust_fraction,
+                        g.phase + np.pi / 2)
+    p = model.params
+    share = p.T_min / p.T_max + g.thrust_fraction * (1 - p.T_min / p.T_max)
+    guess = Guess(base.durations, base.X, np.vstack([base.U, np.full((1, grid.n), share)]))
+    result, build = _solve_free_period(model, grid, [np.nan], cfg, guess, stages,
+                                       free_thrust=True, anchor_gamma=True)
+    structure = structure_from_solution(model, grid, result, sc.min_arc_fraction)
+    return grid, result, structure, build
+
+
+def solve(cfg: RunConfig, log=print) -> RunResult:
+    """Build and solve the NLP of a config; return the solution and its summary."""
+    t_start = time.perf_counter()
+    model = CruiseModel(cfg.parameters, cfg.earth)
+    stages = []
+    build = 0.0
+    structure = None
+    history = []
+    if cfg.auto_structure:
+        det_grid, det, structure, b = detect(cfg, model, stages)
+        build += b
+        if not det.success:
+            # No structure to build on: report the detection failure itself.
+            return _package(model, cfg, det_grid, ["max"], [model.params.T_max], det, stages,
+                            build, "steady cruise", t_start, structure, history)
+        levels = structure.levels
+        grid = OrbitGrid(tuple(PhaseMesh.uniform(cfg.mesh_segments, cfg.mesh_degree) for _ in levels))
+        guess = rotated_guess(det_grid, det, structure, grid)
+        guess_kind = "structure detection"
+    else:
+        levels = cfg.thrust_sequence
+        grid = grid_of(cfg)
+        guess, guess_kind = initial_guess(cfg, model, grid)
+    thrust = thrust_values(model, levels)
+    result, b = _solve_free_period(model, grid, thrust, cfg, guess, stages)
+    build += b
+    if cfg.refinement is not None and result.success:
+        result, grid, history, b = _refine(model, grid, thrust, levels, cfg, result, stages)
+        build += b
+    return _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind, t_start,
+                    structure, history)
+
+
+def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind, t_start,
+             structure, history) -> RunResult:
+    """The stored solution and the summary of a finished (or failed) run."""
     stats = {
         "iterations": int(sum(s.iterations for _, s in stages)),
         "solve_seconds": float(sum(s.solve_seconds for _, s in stages)),
-        "build_seconds": float(build_seconds),
+        "build_seconds": float(build),
         "stages": [{"stage": name, "status": s.status, "iterations": s.iterations,
-                    "solve_seconds": s.solve_seconds} for name, s in stages],
+                    "solve_seconds": s.solve_seconds, "J": s.J} for name, s in stages],
         "ipopt_status": result.message,
         "guess": guess_kind,
     }
     sol = OrbitSolution(
-        earth=cfg.earth, parameters=cfg.parameters.as_dict(), thrust_levels=cfg.thrust_sequence,
-        thrust=thrust, durations=result.durations, meshes=list(grid.phases), X=result.X,
-        U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
+        earth=cfg.earth, parameters=cfg.parameters.as_dict(), thrust_levels=list(levels),
+        thrust=np.asarray(thrust, float), durations=result.durations, meshes=list(grid.phases),
+        X=result.X, U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
         config_text=cfg.text)
     summary = make_summary(model, sol, result, cfg)
+    if structure is not None:
+        summary["structure"] = structure.as_summary(sol.durations if len(levels) == len(
+            structure.levels) else None)
+        summary["structure_detection"] = {
+            "J": [s.J for name, s in stages if "free thrust" in name][-1],
+            "period": structure.period,
+            "dropped_arcs": structure.dropped_arcs, "rapid_switching": structure.rapid_switching,
+            "interior_thrust_points": structure.interior_thrust_points,
+            "thrust_agrees_with_switching_function": structure.thrust_agrees,
+        }
+        if structure.rapid_switching:
+            summary.setdefault("warnings", []).append(
+                "rapid switching found: a singular thrust arc is possible (see structure_detection)")
+    else:
+        summary["structure"] = [{"thrust": lv, "duration": float(d), "switch_located_by": "config"}
+                                for lv, d in zip(levels, sol.durations)]
+    if history:
+        summary["mesh_history"] = history
     summary["total_seconds"] = time.perf_counter() - t_start
     return RunResult(sol, result, summary)
+
+
+def _refine(model, grid, thrust, levels, cfg: RunConfig, result: NLPResult, stages: list):
+    """hp refinement passes until the state error estimate meets the tolerance."""
+    settings = cfg.refinement
+    history = []
+    build = 0.0
+    for k in range(settings.max_passes + 1):
+        t0 = time.perf_counter()
+        errors = segment_errors(model, grid, result.durations, result.X, result.U,
+                                np.asarray(thrust)[grid.phase_index])
+        history.append({
+            "pass": k, "segments": [int(ph.fractions.size) for ph in grid.phases],
+            "degrees": [[int(v) for v in ph.degrees] for ph in grid.phases],
+            "n_points": int(grid.n), "max_error": float(max(errors)), "J": result.J,
+            "solve_seconds": result.solve_seconds, "error_seconds": time.perf_counter() - t0,
+        })
+        if max(errors) <= settings.tolerance or k == settings.max_passes:
+            break
+        phases, changed = refine(grid, errors, settings)
+        if not changed:
+            break
+        new_grid = OrbitGrid(phases)
+        stored = OrbitSolution(cfg.earth, cfg.parameters.as_dict(), list(levels), thrust,
+                               result.durations, list(grid.phases), result.X, result.U, result.lam,
+                               result.J)
+        guess = guess_from_solution(model, new_grid, levels, stored, new_grid.weights)
+        nlp = PeriodicCollocationNLP(model, new_grid, thrust, cfg.bounds, dict(cfg.solver),
+                                     warm_start=True)
+        build += nlp.build_seconds
+        new = nlp.solve(guess)
+        stages.append((f"refinement pass {k + 1}", new))
+        if not new.success:
+            result = new
+            grid = new_grid
+            break
+        result, grid = new, new_grid
+    history[-1]["converged"] = bool(history[-1]["max_error"] <= settings.tolerance)
+    return result, grid, history, build
 
 
 def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg: RunConfig) -> dict:
@@ -152,8 +266,8 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
         "message": result.message,
         "earth": sol.earth,
         "J": sol.J,
-        "J_steady": ref.J,
-        "saving_percent": 100.0 * (1.0 - sol.J / ref.J),
+        "J_steady": ref,
+        "saving_percent": 100.0 * (1.0 - sol.J / ref),
         "period": sol.period,
         "phase_durations": [float(v) for v in sol.durations],
         "thrust_sequence": list(sol.thrust_levels),
