@@ -106,7 +106,8 @@ class RunConfig:
 _TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output",
              "structure"}
 _SOLVER_KEYS = {"tol": float, "acceptable_tol": float, "max_iter": int, "print_level": int,
-                "constr_viol_tol": float, "mu_strategy": str}
+                "constr_viol_tol": float, "mu_strategy": str, "hessian_approximation": str,
+                "linear_solver": str}
 _GUESS_KEYS = {"mach", "period", "amplitude", "thrust_fraction", "phase", "fix_period_first", "from"}
 
 

@@ -1,7 +1,7 @@
 """hp mesh refinement: error per segment and the ph update of Patterson, Hager and Rao.
 
 The error of a segment is measured against an accurate integration of the
-dynamics (SciPy DOP853) from the segment's first state point, under the
+dynamics (CVODES, Adams, rtol 1e-13) from the segment's first state point, under the
 collocation interpolant of the control.  It is taken relative to the size
 of each state, |x_colloc - x_ode| / (1 + |x|), at the segment's state points
 and midway between them.  Where it exceeds the tolerance the degree is
@@ -13,8 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
+from numpy.polynomial import legendre as npleg
 
 from problems import CruiseModel
 from .lgr import interpolation_matrix, lgr_nodes, state_points
@@ -29,6 +30,48 @@ class RefinementSettings:
     max_passes: int = 8
 
 
+_MAX_CONTROL_TERMS = 24
+
+
+def _check_points(N: int) -> np.ndarray:
+    """The state points after tau = -1, and the midpoints between all of them."""
+    sp = state_points(N)
+    return np.sort(np.concatenate([sp[1:], 0.5 * (sp[1:] + sp[:-1])]))
+
+
+_INTEGRATORS: dict = {}
+
+
+def _segment_integrator(model: CruiseModel, N: int, rtol: float):
+    """CVODES over tau in [-1, 1] under a Legendre-series control, cached per degree.
+
+    The control enters as the coefficients of its Legendre series, so one
+    compiled integrator serves every segment of degree N; the whole
+    integration runs inside CasADi (a Python right-hand side cost 0.4 s per
+    refinement pass).
+    """
+    key = (id(model), N, rtol)
+    if key not in _INTEGRATORS:
+        x = ca.SX.sym("x", 3)
+        tau = ca.SX.sym("tau")
+        c = ca.SX.sym("c", _MAX_CONTROL_TERMS)
+        half_length = ca.SX.sym("half_length")
+        T = ca.SX.sym("T")
+        # Legendre series by the three-term recurrence.
+        p_prev, p_cur = 1.0, tau
+        u = c[0] * p_prev + c[1] * p_cur
+        for k in range(1, _MAX_CONTROL_TERMS - 1):
+            p_prev, p_cur = p_cur, ((2 * k + 1) * tau * p_cur - k * p_prev) / (k + 1)
+            u += c[k + 1] * p_cur
+        ode = half_length * model.dynamics(x, u, T)
+        dae = {"x": x, "t": tau, "p": ca.vertcat(half_length, T, c), "ode": ode}
+        _INTEGRATORS[key] = ca.integrator(
+            f"segment_{N}", "cvodes", dae, -1.0, list(_check_points(N)),
+            {"abstol": rtol, "reltol": rtol, "linear_multistep_method": "adams",
+             "max_num_steps": 100000})
+    return _INTEGRATORS[key]
+
+
 def segment_errors(model: CruiseModel, grid: OrbitGrid, durations, X, U, thrust_nodes,
                    rtol: float = 1e-13) -> list:
     """Estimated relative state error of every segment, in grid order.
@@ -38,31 +81,21 @@ def segment_errors(model: CruiseModel, grid: OrbitGrid, durations, X, U, thrust_
     list of float, one per segment.
     """
     durations = np.asarray(durations, float)
-    starts = np.concatenate([[0.0], np.cumsum(durations)])
-    f = model.dynamics
     errors = []
     for p, k0, N, frac, start in grid.segments():
-        a = starts[p] + start * durations[p]
         length = frac * durations[p]
         tau_c, _ = lgr_nodes(N)
-        u_nodes = U[:, k0:k0 + N]
-        T = float(thrust_nodes[k0])
         idx = [(k0 + j) % grid.n for j in range(N + 1)]
         x_pts = X[:, idx]
-        sp = state_points(N)
-        # Check at the state points and midway between them.
-        tau_check = np.sort(np.concatenate([sp[1:], 0.5 * (sp[1:] + sp[:-1])]))
-
-        def rhs(r, x):
-            tau = 2.0 * r / length - 1.0
-            u = u_nodes @ interpolation_matrix(tau_c, [tau]).T
-            return np.asarray(f(x, u, T)).ravel()
-
-        sol = solve_ivp(rhs, (0.0, length), x_pts[:, 0], method="DOP853", rtol=rtol, atol=rtol,
-                        t_eval=(tau_check + 1.0) * 0.5 * length)
-        x_poly = x_pts @ interpolation_matrix(sp, tau_check).T
+        # The control's collocation polynomial (degree N - 1) as a Legendre series.
+        coeffs = np.zeros(_MAX_CONTROL_TERMS)
+        coeffs[:N] = npleg.legfit(tau_c, U[0, k0:k0 + N], N - 1)
+        I = _segment_integrator(model, N, rtol)
+        out = I(x0=x_pts[:, 0], p=np.concatenate([[0.5 * length, thrust_nodes[k0]], coeffs]))
+        x_ode = np.asarray(out["xf"])
+        x_poly = x_pts @ interpolation_matrix(state_points(N), _check_points(N)).T
         scale = 1.0 + np.max(np.abs(x_pts), axis=1, keepdims=True)
-        errors.append(float(np.max(np.abs(x_poly - sol.y) / scale)))
+        errors.append(float(np.max(np.abs(x_poly - x_ode) / scale)))
     return errors
 
 
