@@ -15,6 +15,26 @@ from .hamiltonian import HamiltonianSystem, N_Y
 
 DEFAULT_RTOL = 3e-14
 DEFAULT_ATOL = 3e-14
+# CVODES (Adams) for the variational equation: 8x faster than DOP853 on it,
+# y to 2e-14 and Phi to 1e-12 (benchmarks/bench_integrators.py).  State-only
+# integrations (closure checks, dense output) stay with DOP853, so the closure
+# of a shooting solution is confirmed by a second, independent method.
+CVODES_TOL = 1e-14
+
+
+def _cvodes_variational(hs: HamiltonianSystem):
+    """A cached CasADi CVODES integrator of the augmented variational system."""
+    I = getattr(hs, "_cvodes_variational", None)
+    if I is None:
+        import casadi as ca
+        z = ca.SX.sym("z", 2 * N_Y + N_Y * N_Y + 1)
+        p = ca.SX.sym("p", 2)            # (T, arc length): integrate over [0, 1]
+        ode = p[1] * hs.variational_with_cost(z, p[0])
+        I = ca.integrator("variational", "cvodes", {"x": z, "p": p, "ode": ode}, 0.0, 1.0,
+                          {"abstol": CVODES_TOL, "reltol": CVODES_TOL,
+                           "linear_multistep_method": "adams", "max_num_steps": 200000})
+        hs._cvodes_variational = I
+    return I
 
 
 @dataclass
@@ -59,9 +79,28 @@ def _wrap(fun, T):
 
 def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variational: bool = False,
                   dense: bool = False, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-                  t_eval=None) -> ArcResult:
-    """Integrate y' = K H_y over an arc of constant thrust T and given length."""
+                  t_eval=None, method: str | None = None) -> ArcResult:
+    """Integrate y' = K H_y over an arc of constant thrust T and given length.
+
+    method: "cvodes" or "dop853"; by default CVODES for a plain variational
+    pass and DOP853 whenever samples or dense output are asked for.
+    """
     y0 = np.asarray(y0, dtype=float)
+    if method is None:
+        method = "cvodes" if variational and not dense and t_eval is None else "dop853"
+    if method == "cvodes":
+        if not variational or dense or t_eval is not None:
+            raise ValueError("the CVODES path integrates the variational system end to end only")
+        if length <= 0:
+            raise ValueError(f"arc length must be positive, got {length}")
+        z0 = np.concatenate([y0, np.eye(N_Y).ravel(order="F"), [0.0], np.zeros(N_Y)])
+        try:
+            z = np.asarray(_cvodes_variational(hs)(x0=z0, p=[float(T), float(length)])["xf"]).ravel()
+        except RuntimeError as exc:
+            raise RuntimeError(f"arc integration failed: {exc}") from None
+        return ArcResult(z[:N_Y], float(z[N_Y + N_Y * N_Y]),
+                         z[N_Y:N_Y + N_Y * N_Y].reshape((N_Y, N_Y), order="F"),
+                         z[N_Y + N_Y * N_Y + 1:], 0)
     if variational:
         z0 = np.concatenate([y0, np.eye(N_Y).ravel(order="F"), [0.0], np.zeros(N_Y)])
         fun = _wrap(hs.variational_with_cost, T)

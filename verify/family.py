@@ -1,0 +1,316 @@
+"""The `family` run: continuation from a start orbit, H = J crossings, stored results."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from transcription.config import ConfigError, _Loader, _check_mapping, _number, _pair
+from transcription.solution import SolutionFileError, load_solution, save_solution, write_atomic
+from .continuation import ContinuationSettings, Member, continue_family, orbit_samples
+from .hamiltonian import HamiltonianSystem, N_Y
+from .shooting import Orbit, shoot
+from .store import orbit_to_solution
+from .sufficiency import verify_orbit
+
+FAMILY_FORMAT = "periodic-cruise-family"
+FAMILY_VERSION = 1
+DIRECTIONS = {"decreasing_mach": (-1,), "increasing_mach": (1,), "both": (-1, 1)}
+
+
+@dataclass
+class FamilyConfig:
+    name: str
+    path: str
+    start_solution: str | None
+    start_config: str | None
+    start_H: float | None
+    directions: tuple
+    settings: ContinuationSettings
+    tests: str
+    crossings: bool
+    plots: bool
+    text: str = ""
+
+
+def load_family_config(path: str) -> FamilyConfig:
+    src = path
+    try:
+        text = open(path, encoding="utf-8").read()
+    except FileNotFoundError:
+        raise ConfigError(src, "<file>", "an existing YAML file", show_got=False) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(src, "<file>", "a readable UTF-8 YAML file", type(exc).__name__) from None
+    try:
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError:
+        raise ConfigError(src, "<file>", "valid YAML", show_got=False) from None
+    if not isinstance(data, dict):
+        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
+    _check_mapping(src, "", data, {"name", "start", "continuation", "limits", "tests", "crossings",
+                                   "output"})
+    name = data.get("name", os.path.splitext(os.path.basename(path))[0])
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    start = _check_mapping(src, "start", data.get("start"), {"solution", "config", "H"})
+    if ("solution" in start) == ("config" in start):
+        raise ConfigError(src, "start", "exactly one of start.solution or start.config", start)
+    for k in ("solution", "config"):
+        if k in start and (not isinstance(start[k], str) or not start[k]):
+            raise ConfigError(src, f"start.{k}", "a path", start[k])
+    start_H = _number(src, "start.H", start["H"]) if start.get("H") is not None else None
+    c = _check_mapping(src, "continuation", data.get("continuation"),
+                       {"direction", "step", "min_step", "max_step", "members"})
+    direction = c.get("direction", "both")
+    if direction not in DIRECTIONS:
+        raise ConfigError(src, "continuation.direction", f"one of {list(DIRECTIONS)}", direction)
+    st = ContinuationSettings()
+    for k, attr in (("step", "step"), ("min_step", "min_step"), ("max_step", "max_step")):
+        if k in c:
+            setattr(st, attr, _number(src, f"continuation.{k}", c[k], positive=True))
+    if "members" in c:
+        st.max_members = _number(src, "continuation.members", c["members"], positive=True,
+                                 integer=True)
+    if not st.min_step <= st.step <= st.max_step:
+        raise ConfigError(src, "continuation.step", "min_step <= step <= max_step", st.step)
+    lim = _check_mapping(src, "limits", data.get("limits"), {"mach", "H"})
+    if "mach" in lim:
+        st.mach_range = _pair(src, "limits.mach", lim["mach"])
+    if "H" in lim:
+        st.H_range = _pair(src, "limits.H", lim["H"])
+    tests = data.get("tests", "eigenvalues")
+    if tests not in ("eigenvalues", "full"):
+        raise ConfigError(src, "tests", "eigenvalues or full", tests)
+    crossings = data.get("crossings", True)
+    if not isinstance(crossings, bool):
+        raise ConfigError(src, "crossings", "true or false", crossings)
+    out = _check_mapping(src, "output", data.get("output"), {"plots"})
+    plots = out.get("plots", True)
+    if not isinstance(plots, bool):
+        raise ConfigError(src, "output.plots", "true or false", plots)
+    return FamilyConfig(name, path, start.get("solution"), start.get("config"), start_H,
+                        DIRECTIONS[direction], st, tests, crossings, plots, text)
+
+
+def start_orbit(cfg: FamilyConfig, log=print):
+    """The start orbit (shot to H = J, or to start.H) and its Hamiltonian system."""
+    from transcription.analysis import model_of
+    if cfg.start_config:
+        from transcription.config import load_config
+        from transcription.run import solve
+        run_cfg = load_config(cfg.start_config)
+        run_cfg.solver["print_level"] = 0
+        res = solve(run_cfg)
+        if res.summary["status"] != "optimal":
+            raise RuntimeError(f"start.config {cfg.start_config}: the direct solve failed "
+                               f"({res.summary['status']})")
+        sol = res.solution
+    else:
+        try:
+            sol = load_solution(cfg.start_solution)
+        except SolutionFileError as exc:
+            raise ConfigError(cfg.path, "start.solution", "a readable stored solution", str(exc)) from None
+    hs = HamiltonianSystem(model_of(sol))
+    y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
+    shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels, H_target=cfg.start_H)
+    if not shot.success:
+        raise RuntimeError(f"the start orbit did not close: {shot.message}")
+    return hs, shot.orbit, sol
+
+
+@dataclass
+class Crossing:
+    """A free-period (H = J) orbit of the family, verified."""
+
+    index: int
+    orbit: Orbit
+    report: dict
+    between: tuple
+    peak_altitude_mach: float
+    min_energy_bar: float
+    J_steady: float
+
+    @property
+    def saving_percent(self) -> float:
+        return 100.0 * (1.0 - self.orbit.J / self.J_steady)
+
+    def as_dict(self) -> dict:
+        return {"peak_altitude_mach": self.peak_altitude_mach, "J": self.orbit.J,
+                "H": self.orbit.H, "period": self.orbit.period,
+                "switch_ranges": [float(v) for v in self.orbit.switch_ranges],
+                "saving_percent": self.saving_percent, "J_steady": self.J_steady,
+                "min_specific_energy_bar": self.min_energy_bar,
+                "verdict": self.report["verdict"], "reason": self.report["reason"],
+                "between_members": list(self.between),
+                "eigenvalues": self.report["eigenvalues"],
+                "switch_curvature": [c["J_riri"] for c in self.report["switch_curvature"]],
+                "riccati_bounded": self.report["conditions"]["riccati"]["pass"],
+                "closure": self.report["closure"]}
+
+
+def steady_J(model, min_energy_bar: float) -> float:
+    """The steady-cruise reference: nu D_min / a (flat), or the best at the orbit's
+    minimum specific energy (spherical, the paper's Fig. 8)."""
+    from problems import flat_steady_cost, steady_cruise_at_energy
+    if model.earth == "flat":
+        return flat_steady_cost(model)
+    return steady_cruise_at_energy(model, min_energy_bar).J
+
+
+def locate_crossing(hs: HamiltonianSystem, a: Member, b: Member, thrust, levels):
+    """Free-period shooting (H = J) from the orbit interpolated between two members."""
+    fa, fb = a.H - a.J, b.H - b.J
+    alpha = fa / (fa - fb) if fa != fb else 0.5
+    y0 = a.y0 + alpha * (b.y0 - a.y0)
+    d = a.durations + alpha * (b.durations - a.durations)
+    return shoot(hs, y0, d, thrust, levels)
+
+
+def run_family(cfg: FamilyConfig, log=print) -> dict:
+    t0 = time.perf_counter()
+    hs, orbit, sol = start_orbit(cfg, log)
+    thrust = np.asarray(orbit.thrust, float)
+    branches = []
+    for direction in cfg.directions:
+        st = ContinuationSettings(**{**cfg.settings.__dict__, "direction": direction})
+
+        def progress(m, direction=direction):
+            log(f"[{'+' if direction > 0 else '-'}] {m.index:4d}  M {m.peak_altitude_mach:8.5f}  "
+                f"H {m.H:.10f}  J {m.J:.10f}  H-J {m.H - m.J:+.3e}  r_p {m.period:.6f}  "
+                f"step {m.step:.3g}  newton {m.newton_iterations}")
+        branches.append((direction, continue_family(hs, orbit, st, progress)))
+    # One list of members ordered along the family: the decreasing branch reversed.
+    members, events, stops = [], [], []
+    for direction, fam in branches:
+        ms = fam.members if direction > 0 else fam.members[::-1]
+        if direction > 0 and members:
+            ms = ms[1:]                 # the start orbit is already in the list
+        members += ms
+        events += [dict(e.as_dict(), branch=int(direction)) for e in fam.events]
+        stops.append({"branch": int(direction), "reason": fam.stop_reason,
+                      **fam.tangent_check})
+    # H = J crossings: sign changes of H - J between neighbours, and the start if it is one.
+    crossings = []
+    f = np.array([m.H - m.J for m in members])
+    pairs = [(i, i + 1) for i in range(len(members) - 1) if f[i] * f[i + 1] < 0]
+    start_idx = [i for i, m in enumerate(members) if m.index == 0][0]
+    if abs(f[start_idx]) < 1e-9 * abs(members[start_idx].J):
+        pairs = [(i, j) for i, j in pairs if start_idx not in (i, j)] + [(start_idx, start_idx)]
+    failed = []
+    if cfg.crossings:
+        for i, j in sorted(pairs):
+            shot = locate_crossing(hs, members[i], members[j], thrust, orbit.thrust_levels)
+            if not shot.success:
+                failed.append({"between_members": [i, j], "message": shot.message})
+                log(f"H = J crossing between members {i} and {j} did not converge: {shot.message}")
+                continue
+            if any(np.allclose(shot.orbit.y0, c.orbit.y0, rtol=1e-8, atol=1e-10) for c in crossings):
+                continue
+            ver = verify_orbit(hs, shot)
+            M_peak, e_min, *_ = orbit_samples(hs, shot.orbit.y0, shot.orbit.durations, thrust)
+            crossings.append(Crossing(len(crossings), shot.orbit, ver.report, (i, j), M_peak, e_min,
+                                      steady_J(hs.model, e_min)))
+            log(f"H = J crossing {len(crossings) - 1}: M {M_peak:.5f}  J {shot.orbit.J:.12f}  "
+                f"verdict {ver.report['verdict']} ({ver.report['reason']})")
+    if cfg.tests == "full":
+        # The second-order tests of each member as a fixed-H orbit (H = J holds only
+        # at the crossings, so transversality is not asked of the others).
+        for m in members:
+            closed = shoot(hs, m.y0, m.durations, thrust, orbit.thrust_levels, H_target=m.H)
+            m.verdict = verify_orbit(hs, closed, free_period=False).report["verdict"]
+    return {"hs": hs, "members": members, "events": events, "stops": stops,
+            "crossings": crossings, "failed_crossings": failed, "start_solution": sol,
+            "seconds": time.perf_counter() - t0}
+
+
+def family_summary(run: dict) -> dict:
+    ms = run["members"]
+    return {
+        "members": len(ms),
+        "crossings": [c.as_dict() for c in run["crossings"]],
+        "failed_crossings": run["failed_crossings"],
+        "folds": [e["peak_altitude_mach"] for e in run["events"] if e["kind"] == "fold_in_mach"],
+        "unit_circle_events": [e for e in run["events"] if e["kind"] == "unit_circle"],
+        "switch_structure_events": [e for e in run["events"] if e["kind"] == "switch_structure"],
+        "branches": run["stops"],
+        "mach_range": [float(min(m.peak_altitude_mach for m in ms)),
+                       float(max(m.peak_altitude_mach for m in ms))],
+        "max_closure": float(max(m.closure for m in ms)),
+        "max_H_variation": float(max(m.H_variation for m in ms)),
+        "seconds": run["seconds"],
+        "seconds_per_member": run["seconds"] / max(len(ms), 1),
+    }
+
+
+def write_family(run: dict, cfg: FamilyConfig, out: str) -> dict:
+    """Write family.npz, family.csv, crossings/<k>/ and summary.json atomically."""
+    os.makedirs(out, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez(buf, **family_arrays(run))
+    write_atomic(os.path.join(out, "family.npz"), buf.getvalue())
+    write_atomic(os.path.join(out, "family.csv"), family_csv(run).encode())
+    summary = family_summary(run)
+    for c, entry in zip(run["crossings"], summary["crossings"]):
+        d = os.path.join(out, "crossings", str(c.index))
+        sol = orbit_to_solution(run["hs"], c.orbit, stats={"family": cfg.name,
+                                                           "between_members": list(c.between)},
+                                config_text=cfg.text)
+        save_solution(sol, os.path.join(d, "solution.npz"))
+        write_atomic(os.path.join(d, "verification.json"),
+                     (json.dumps(c.report, indent=2, default=float) + "\n").encode())
+        entry["solution"] = os.path.join(d, "solution.npz")
+    write_atomic(os.path.join(out, "summary.json"),
+                 (json.dumps(summary, indent=2, default=float) + "\n").encode())
+    return summary
+
+
+def family_arrays(run: dict) -> dict:
+    ms = run["members"]
+    ev = np.array([m.eigenvalues for m in ms])
+    return {
+        "format": np.array(FAMILY_FORMAT), "format_version": np.array(FAMILY_VERSION),
+        "index": np.array([m.index for m in ms]), "s": np.array([m.s for m in ms]),
+        "H": np.array([m.H for m in ms]), "J": np.array([m.J for m in ms]),
+        "period": np.array([m.period for m in ms]),
+        "arc_lengths": np.array([m.durations for m in ms]),
+        "y0": np.array([m.y0 for m in ms]),
+        "peak_altitude_mach": np.array([m.peak_altitude_mach for m in ms]),
+        "min_energy_bar": np.array([m.min_energy_bar for m in ms]),
+        "J_steady": np.array([steady_J(run["hs"].model, m.min_energy_bar) for m in ms]),
+        "eigenvalues_real": ev.real, "eigenvalues_imag": ev.imag,
+        "closure": np.array([m.closure for m in ms]),
+        "H_variation": np.array([m.H_variation for m in ms]),
+        "newton_iterations": np.array([m.newton_iterations for m in ms]),
+        "verdict": np.array([m.verdict or "" for m in ms]),
+        "events_json": np.array(json.dumps(run["events"])),
+        "earth": np.array(run["hs"].model.earth),
+        "parameters_json": np.array(json.dumps(run["hs"].model.params.as_dict())),
+        "crossing_mach": np.array([c.peak_altitude_mach for c in run["crossings"]]),
+        "crossing_J": np.array([c.orbit.J for c in run["crossings"]]),
+        "crossing_H": np.array([c.orbit.H for c in run["crossings"]]),
+    }
+
+
+def family_csv(run: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    P = len(run["members"][0].durations)
+    w.writerow(["index", "s", "H", "J", "H_minus_J", "period"] + [f"arc{k}" for k in range(P)]
+               + ["peak_altitude_mach", "min_energy_bar", "closure", "H_variation",
+                  "newton_iterations"] + [f"eig{k}_{p}" for k in range(6) for p in ("re", "im")]
+               + ["verdict"])
+    for m in run["members"]:
+        w.writerow([m.index, f"{m.s:.10g}", f"{m.H:.15g}", f"{m.J:.15g}", f"{m.H - m.J:.6e}",
+                    f"{m.period:.15g}"] + [f"{d:.15g}" for d in m.durations]
+                   + [f"{m.peak_altitude_mach:.10g}", f"{m.min_energy_bar:.10g}", f"{m.closure:.3e}",
+                      f"{m.H_variation:.3e}", m.newton_iterations]
+                   + [f"{v:.12g}" for z in m.eigenvalues for v in (z.real, z.imag)]
+                   + [m.verdict or ""])
+    return buf.getvalue()

@@ -1,0 +1,95 @@
+"""The paper's family figures (Figs. 1, 2, 7 and 8), drawn from a stored family.npz."""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, path):
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=120)
+    os.replace(tmp, path)
+
+
+def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
+    """J and H against peak-altitude Mach (Fig. 1/2 flat, Fig. 7 spherical) and, for the
+    spherical Earth, periodic against steady J over the minimum specific energy (Fig. 8)."""
+    plt = _pyplot()
+    os.makedirs(out_dir, exist_ok=True)
+    with np.load(family_npz, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    summary = json.load(open(summary_json))
+    earth = str(d["earth"])
+    M, J, H = d["peak_altitude_mach"], d["J"], d["H"]
+    cross = summary["crossings"]
+    paths = []
+    label = "Fig. 1  Periodic family, flat Earth" if earth == "flat" else \
+        "Fig. 7  Periodic family, spherical Earth"
+    fig, ax = plt.subplots(figsize=(6.6, 4.8))
+    ax.plot(M, J, "-", color="tab:blue", label="performance index J")
+    ax.plot(M, H, "--", color="tab:red", label="Hamiltonian H")
+    if earth == "flat":
+        ax.axhline(float(d["J_steady"][0]), color="0.5", lw=0.8, ls=":", label="steady cruise J_ss")
+    for c in cross:
+        ax.plot([c["peak_altitude_mach"]], [c["J"]], "ko", ms=6)
+        ax.annotate(f"M={c['peak_altitude_mach']:.2f}\n{c['verdict']}", (c["peak_altitude_mach"], c["J"]),
+                    textcoords="offset points", xytext=(6, -24), fontsize=7)
+    ax.set_xlabel("Mach number at peak altitude (γ = 0)")
+    ax.set_ylabel("J, H (lb/ft)")
+    ax.set_title(label, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    name = "fig1_family.png" if earth == "flat" else "fig7_family.png"
+    _save(fig, os.path.join(out_dir, name))
+    plt.close(fig)
+    paths.append(os.path.join(out_dir, name))
+    if earth == "flat" and cross:
+        # Fig. 2: the crossing of least J in detail.
+        c = min(cross, key=lambda c: c["J"])
+        Mc = c["peak_altitude_mach"]
+        sel = np.abs(M - Mc) < 0.25
+        fig, ax = plt.subplots(figsize=(6.6, 4.8))
+        ax.plot(M[sel], J[sel], "o-", ms=3, color="tab:blue", label="J")
+        ax.plot(M[sel], H[sel], "s--", ms=3, color="tab:red", label="H")
+        ax.plot([Mc], [c["J"]], "ko", ms=7, label=f"H = J at M = {Mc:.3f}")
+        ax.set_xlabel("Mach number at peak altitude (γ = 0)")
+        ax.set_ylabel("J, H (lb/ft)")
+        ax.set_title("Fig. 2  Periodic family, flat Earth: the H = J crossing", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        _save(fig, os.path.join(out_dir, "fig2_crossing.png"))
+        plt.close(fig)
+        paths.append(os.path.join(out_dir, "fig2_crossing.png"))
+    if earth == "spherical":
+        F = json.loads(str(d["parameters_json"]))["F"]
+        E = d["min_energy_bar"] * F
+        order = np.argsort(E)
+        fig, ax = plt.subplots(figsize=(6.6, 4.8))
+        ax.plot(E, J, "-", color="tab:blue", label="periodic family")
+        ax.plot(E[order], d["J_steady"][order], "-", color="0.4", label="steady cruise (same energy)")
+        for c in cross:
+            ax.plot([c["min_specific_energy_bar"] * F], [c["J"]], "ko", ms=6)
+            ax.annotate(f"M={c['peak_altitude_mach']:.2f}, {c['saving_percent']:.1f} %",
+                        (c["min_specific_energy_bar"] * F, c["J"]), textcoords="offset points",
+                        xytext=(6, 6), fontsize=7)
+        ax.set_xlabel("minimum specific energy on the orbit (ft)")
+        ax.set_ylabel("J (lb/ft)")
+        ax.set_title("Fig. 8  Periodic vs steady-state, spherical Earth", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        _save(fig, os.path.join(out_dir, "fig8_periodic_vs_steady.png"))
+        plt.close(fig)
+        paths.append(os.path.join(out_dir, "fig8_periodic_vs_steady.png"))
+    return paths
