@@ -140,11 +140,13 @@ class PeriodicCollocationNLP:
     anchor_gamma : bool
         Impose gamma = 0 at the first point.  Fixes the phase of a
         single-phase orbit, which is otherwise free (range invariance).
+    build_solver : bool
+        False builds only the symbolic problem (z, f, g), without Ipopt.
     """
 
     def __init__(self, model: CruiseModel, grid: OrbitGrid, thrust, bounds=None,
                  ipopt_options=None, warm_start: bool = False, free_thrust: bool = False,
-                 anchor_gamma: bool = False):
+                 anchor_gamma: bool = False, build_solver: bool = True):
         t0 = time.perf_counter()
         if free_thrust:
             thrust = np.full(grid.n_phases, np.nan)
@@ -225,8 +227,10 @@ class PeriodicCollocationNLP:
                          "ipopt.warm_start_mult_bound_push": 1e-9})
         for key, value in (ipopt_options or {}).items():
             opts[key if key.startswith("ipopt.") or key in ("print_time",) else "ipopt." + key] = value
+        # The symbolic problem, also used without Ipopt (second-variation checks).
+        self.z, self.f, self.g = z, J, ca.vertcat(*g)
         self.solver = ca.nlpsol("periodic_cruise", "ipopt",
-                                {"x": z, "f": J, "g": ca.vertcat(*g)}, opts)
+                                {"x": z, "f": J, "g": self.g}, opts) if build_solver else None
         self.build_seconds = time.perf_counter() - t0
 
     # -- layout helpers ---------------------------------------------------

@@ -259,8 +259,11 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
     lower = cfg.bounds.get("phase_duration", (1e-4, 0))[0]
     period_lo = cfg.bounds.get("period", (None, None))[0]
     # The period collapsing onto its lower limit is chattering, not an orbit.
+    period_hi = cfg.bounds.get("period", (None, None))[1]
+    period_fixed = period_lo is not None and period_lo == period_hi
     degenerate = bool(np.any(sol.durations <= lower * (1 + 1e-6))
-                      or (period_lo is not None and sol.period <= period_lo * (1 + 1e-6)))
+                      or (period_lo is not None and not period_fixed
+                          and sol.period <= period_lo * (1 + 1e-6)))
     return {
         "status": sol.status,
         "message": result.message,
@@ -280,7 +283,11 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
         "legendre_clebsch_min": float(d.H_uu.min()),
         "switching_sign_consistent": d.switching_sign_ok,
         "switching_function_at_switches": d.switching_at_switches,
-        "active_bounds": list(result.active_bounds),
+        # A period fixed by the config (lower = upper) binds by design: it is
+        # reported as period_fixed, not as an active bound.
+        "active_bounds": [b for b in result.active_bounds
+                          if not (period_fixed and b.startswith("period"))],
+        "period_fixed": bool(period_fixed),
         "degenerate_period": degenerate,
         "iterations": sol.stats["iterations"],
         "solve_seconds": sol.stats["solve_seconds"],

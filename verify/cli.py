@@ -53,6 +53,12 @@ def format_table(rep: dict) -> str:
              f"symplectic defect {rep['symplectic_defect']:.2e}, flow-eigenvector defect "
              f"{rep['flow_eigenvector_defect']:.2e}", ""]
     lines += [f"{name:<{w}}  {mark(ok)}  {text}" for name, text, ok in rows]
+    dsv = rep.get("direct_second_variation")
+    if dsv:
+        lines += [f"direct second variation: lowest scaled eigenvalue of the reduced Hessian "
+                  f"{', '.join(f'{v:.4g}' for v in dsv['lowest_scaled_eigenvalue'])} on "
+                  f"{' and '.join(str(m['n_points']) + ' points' for m in dsv['meshes'])}"
+                  f" ({'positive definite' if dsv['positive'] else 'descent direction' if dsv['negative'] else 'undecided'})"]
     if "direct_vs_indirect" in rep:
         d = rep["direct_vs_indirect"]
         lines += ["", f"direct vs indirect (relative): J {d['J']:.2e}, period {d['period']:.2e}, "

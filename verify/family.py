@@ -38,6 +38,7 @@ class FamilyConfig:
     crossings: bool
     plots: bool
     text: str = ""
+    start_fix: str = "H_equals_J"
 
 
 def load_family_config(path: str) -> FamilyConfig:
@@ -59,13 +60,18 @@ def load_family_config(path: str) -> FamilyConfig:
     name = data.get("name", os.path.splitext(os.path.basename(path))[0])
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(src, "name", "a non-empty string without '/'", name)
-    start = _check_mapping(src, "start", data.get("start"), {"solution", "config", "H"})
+    start = _check_mapping(src, "start", data.get("start"), {"solution", "config", "H", "fix"})
     if ("solution" in start) == ("config" in start):
         raise ConfigError(src, "start", "exactly one of start.solution or start.config", start)
     for k in ("solution", "config"):
         if k in start and (not isinstance(start[k], str) or not start[k]):
             raise ConfigError(src, f"start.{k}", "a path", start[k])
     start_H = _number(src, "start.H", start["H"]) if start.get("H") is not None else None
+    fix = start.get("fix", "H" if start_H is not None else "H_equals_J")
+    if fix not in ("H_equals_J", "H", "period"):
+        raise ConfigError(src, "start.fix", "H_equals_J, H or period (what closes the start orbit)", fix)
+    if fix == "H" and start_H is None:
+        raise ConfigError(src, "start.H", "a number when start.fix is H", show_got=False)
     c = _check_mapping(src, "continuation", data.get("continuation"),
                        {"direction", "step", "min_step", "max_step", "members"})
     direction = c.get("direction", "both")
@@ -96,7 +102,7 @@ def load_family_config(path: str) -> FamilyConfig:
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
     return FamilyConfig(name, path, start.get("solution"), start.get("config"), start_H,
-                        DIRECTIONS[direction], st, tests, crossings, plots, text)
+                        DIRECTIONS[direction], st, tests, crossings, plots, text, fix)
 
 
 def start_orbit(cfg: FamilyConfig, log=print):
@@ -119,7 +125,11 @@ def start_orbit(cfg: FamilyConfig, log=print):
             raise ConfigError(cfg.path, "start.solution", "a readable stored solution", str(exc)) from None
     hs = HamiltonianSystem(model_of(sol))
     y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
-    shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels, H_target=cfg.start_H)
+    # The start orbit is closed as asked: free period (H = J), at a given H, or at the
+    # stored period (a fixed-period direct solution, e.g. on the spherical Earth).
+    shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels,
+                 H_target=cfg.start_H if cfg.start_fix == "H" else None,
+                 period_target=sol.period if cfg.start_fix == "period" else None)
     if not shot.success:
         raise RuntimeError(f"the start orbit did not close: {shot.message}")
     return hs, shot.orbit, sol

@@ -112,8 +112,12 @@ def propagate(hs: HamiltonianSystem, y0, durations, thrust, variational: bool, *
 
 
 def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target=None,
-                          anchor=None, want_jacobian=True, **tol):
-    """Shooting residual R(w) and its exact Jacobian dR/dw."""
+                          anchor=None, want_jacobian=True, period_target=None, **tol):
+    """Shooting residual R(w) and its exact Jacobian dR/dw.
+
+    The last condition is H(y0) = J (free period), H(y0) = H_target, or, with
+    period_target, the sum of the arc lengths equal to it (a fixed-period orbit).
+    """
     P = len(thrust)
     y0, durations = w[:N_Y], w[N_Y:]
     if np.any(durations <= 0):
@@ -130,7 +134,10 @@ def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target
     R = [prop.y_starts[-1] - y0]
     R.append(np.array([sw_scale * hs.switching(prop.y_starts[k]) for k in range(P)])
              if P > 1 else np.zeros(0))
-    R.append(np.array([H0 - (J if H_target is None else H_target)]))
+    if period_target is not None:
+        R.append(np.array([period - period_target]))
+    else:
+        R.append(np.array([H0 - (J if H_target is None else H_target)]))
     if anchor is not None:
         R.append(np.array([y0[anchor[0]] - anchor[1]]))
     R = np.concatenate(R)
@@ -180,9 +187,12 @@ def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target
     dJ = dQ / period
     dJ[N_Y:] -= Q / period**2
     rowH = np.zeros(n)
-    rowH[:N_Y] = np.asarray(hs.H_y(y0, thrust[0])).ravel()
-    if H_target is None:
-        rowH -= dJ
+    if period_target is not None:
+        rowH[N_Y:] = 1.0
+    else:
+        rowH[:N_Y] = np.asarray(hs.H_y(y0, thrust[0])).ravel()
+        if H_target is None:
+            rowH -= dJ
     rows.append(rowH)
     prop.dJ = dJ
     if anchor is not None:
@@ -193,7 +203,7 @@ def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target
 
 
 def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_target=None,
-          tol: float = 1e-13, max_iter: int = 40, **int_tol) -> ShootingResult:
+          tol: float = 1e-13, max_iter: int = 40, period_target=None, **int_tol) -> ShootingResult:
     """Close a bang-bang extremal by Gauss-Newton shooting.
 
     Parameters
@@ -205,6 +215,8 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
     thrust : array_like, shape (P,)
     H_target : float, optional
         Solve for the orbit with this H instead of the free-period H = J.
+    period_target : float, optional
+        Solve for the orbit of this period instead (H is then whatever it is).
     tol : float
         Stop when the largest residual is below tol (scaled by the size of y).
     """
@@ -220,7 +232,7 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
     message = "maximum iterations reached"
     success = False
     for it in range(max_iter + 1):
-        R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True, **int_tol)
+        R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True, period_target, **int_tol)
         nfev += prop.nfev
         norm = float(np.max(np.abs(R)))
         history.append(norm)
@@ -238,7 +250,7 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
             if np.all(trial[N_Y:] > 0):
                 try:
                     Rt = residual_and_jacobian(hs, trial, thrust, H_target, anchor, False,
-                                               **int_tol)[0]
+                                               period_target, **int_tol)[0]
                     if np.all(np.isfinite(Rt)) and np.max(np.abs(Rt)) < max(1e3 * norm, 1e-8):
                         break
                 except (RuntimeError, ValueError):
@@ -248,7 +260,7 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
         if np.max(np.abs(alpha * step)) <= 1e-15 * scale:
             message = "step below round-off before the residual met the tolerance"
             R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True,
-                                                        **int_tol)
+                                                        period_target, **int_tol)
             history.append(float(np.max(np.abs(R))))
             break
     orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(J), H=float(H0))

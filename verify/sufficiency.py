@@ -11,7 +11,8 @@ Conditions (Sec. II of the paper):
 
 All pass: locally_minimizing.  A failed necessary condition (Pontryagin's
 switching law, transversality H = J, the Legendre-Clebsch condition
-H_uu >= 0, or J_riri < 0 along a bounded periodic Riccati field): not_minimizing.
+H_uu >= 0, J_riri < 0 along a bounded periodic Riccati field, or a descent
+direction of the direct second variation): not_minimizing.
 Otherwise the sufficient test failed without a proof of the contrary:
 inconclusive.
 """
@@ -26,6 +27,7 @@ from .hamiltonian import HamiltonianSystem, N_X, N_Y
 from .monodromy import (flow_eigenvector_defect, monodromy_from_grid, spectrum,
                         symplectic_defect, transition_grid)
 from .riccati import candidates, propagate_candidate
+from .second_variation import direct_second_variation
 from .shooting import Orbit, ShootingResult, residual_and_jacobian
 
 # Tolerances of the tests, each with the reason for its size.
@@ -144,8 +146,13 @@ class Verification:
 
 
 def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool = True,
-                 grid_points_per_arc: int = 200) -> Verification:
-    """Run conditions (i)-(v) on a converged orbit and form the verdict."""
+                 grid_points_per_arc: int = 200, direct_check: bool = True) -> Verification:
+    """Run conditions (i)-(v) on a converged orbit and form the verdict.
+
+    direct_check adds the direct second-variation test (second_variation.py):
+    a descent direction found there proves the orbit is not a minimum, and it
+    must agree with a locally_minimizing verdict.
+    """
     orbit = shot.orbit
     P = len(orbit.thrust)
     check = check_orbit(hs, orbit)
@@ -164,24 +171,28 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
     chosen = max(good, key=lambda c: c.min_graph_sigma) if good else (
         max(real_sym, key=lambda c: c.min_graph_sigma) if real_sym else None)
 
-    # J_riri at each switch, with P(r_i^+) from the chosen candidate.
-    curv = []
-    if P > 1 and chosen is not None:
+    # J_riri at each switch, with P(r_i^+) from a candidate's P(0).
+    last_of_arc = [int(np.nonzero(arc_grid == k)[0][-1]) for k in range(P)]
+
+    def curvatures(cand):
+        out = []
         n = N_X
-        last_of_arc = [int(np.nonzero(arc_grid == k)[0][-1]) for k in range(P)]
         for k in range(P):
-            y_sw = mono.y_starts[k + 1]
-            if k < P - 1:
-                Phi_plus = Phi_grid[last_of_arc[k] + 1]     # first point of the next arc
-            else:
-                Phi_plus = Phi_end
-            X1 = Phi_plus[:n, :n] + Phi_plus[:n, n:] @ chosen.P0
-            X2 = Phi_plus[n:, :n] + Phi_plus[n:, n:] @ chosen.P0
+            Phi_plus = Phi_grid[last_of_arc[k] + 1] if k < P - 1 else Phi_end
+            X1 = Phi_plus[:n, :n] + Phi_plus[:n, n:] @ cand.P0
+            X2 = Phi_plus[n:, :n] + Phi_plus[n:, n:] @ cand.P0
             P_plus = X2 @ np.linalg.inv(X1)
-            val = switch_curvature(hs, y_sw, orbit.thrust[k], orbit.thrust[(k + 1) % P], P_plus)
-            curv.append({"switch": k, "range": float(np.sum(orbit.durations[:k + 1])),
-                         "from": orbit.thrust_levels[k], "to": orbit.thrust_levels[(k + 1) % P],
-                         "J_riri": val["eq47"], "J_riri_eq51": val["eq51"]})
+            val = switch_curvature(hs, mono.y_starts[k + 1], orbit.thrust[k],
+                                   orbit.thrust[(k + 1) % P], P_plus)
+            out.append({"switch": k, "range": float(np.sum(orbit.durations[:k + 1])),
+                        "from": orbit.thrust_levels[k], "to": orbit.thrust_levels[(k + 1) % P],
+                        "J_riri": val["eq47"], "J_riri_eq51": val["eq51"]})
+        return out
+
+    curv = curvatures(chosen) if (P > 1 and chosen is not None) else []
+    curv_by_candidate = [{"candidate": c.describe(), "bounded": c.bounded,
+                          "J_riri": [v["J_riri"] for v in curvatures(c)]}
+                         for c in real_sym] if P > 1 else []
 
     H_minus_J = orbit.H - check.J
     first_order_checks = {
@@ -231,6 +242,7 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
                              "with_bounded_P": riccati_pass},
     }
 
+    direct = direct_second_variation(hs, orbit) if (direct_check and free_period) else None
     necessary_failures = []
     if not check.sign_consistent:
         necessary_failures.append("the switching function changes sign inside an arc (Pontryagin)")
@@ -240,13 +252,21 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
         necessary_failures.append(f"Legendre-Clebsch fails (min H_CLCL = {check.min_H_uu:.3e} < 0)")
     if riccati_pass and not curvature_pass:
         necessary_failures.append("J_riri < 0 along a bounded periodic Riccati solution")
+    if direct is not None and direct["negative"]:
+        necessary_failures.append(
+            "the direct second variation has a descent direction (scaled eigenvalue "
+            f"{direct['lowest_scaled_eigenvalue'][-1]:.3e}, converged on two meshes)")
     failed = [k for k, v in conditions.items() if not v["pass"]]
     if not shot.success:
         verdict, reason = "inconclusive", f"shooting did not converge: {shot.message}"
     elif necessary_failures:
         verdict, reason = "not_minimizing", "; ".join(necessary_failures)
+    elif not failed and direct is not None and not direct["positive"]:
+        verdict, reason = "inconclusive", ("conditions (i)-(v) hold but the direct reduced Hessian "
+                                           "is not positive definite")
     elif not failed:
-        verdict, reason = "locally_minimizing", "conditions (i)-(v) hold"
+        verdict, reason = "locally_minimizing", "conditions (i)-(v) hold" + (
+            "; the direct reduced Hessian is positive definite" if direct is not None else "")
     else:
         verdict, reason = "inconclusive", "sufficient condition(s) fail: " + ", ".join(failed)
 
@@ -274,6 +294,8 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
         "d_period_d_H": drp_dH,
         "conditions": conditions,
         "switch_curvature": curv,
+        "switch_curvature_by_candidate": curv_by_candidate,
+        "direct_second_variation": direct,
         "riccati_candidates": [
             {"eigenvalues": c.describe(), "real": c.real, "graph": c.P0 is not None,
              "symmetry_defect": c.symmetry_defect if c.P0 is not None else None,
