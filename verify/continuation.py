@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .flow import integrate_arc
+from .flow import integrate_arc, sample_arc
 from .hamiltonian import HamiltonianSystem, N_X, N_Y
 from .monodromy import jump_matrix, spectrum
 from .shooting import Orbit, residual_and_jacobian
@@ -62,7 +62,7 @@ class ContinuationSettings:
     H_range: tuple = (-np.inf, np.inf)
     direction: int = -1               # sign of d(peak Mach)/ds on the first step
     tol: float = 1e-12
-    max_newton: int = 8
+    max_newton: int = 6
 
 
 @dataclass
@@ -126,10 +126,13 @@ def monodromy_from_prop(hs, thrust, prop) -> np.ndarray:
     return Phi
 
 
-def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc: int = 120):
-    """Dense look at an orbit: peak-altitude Mach, min energy, H drift, switching law."""
-    from scipy.optimize import brentq
+def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc: int = 121):
+    """A sampled look at an orbit: peak-altitude Mach, min energy, H drift, switching law, closure.
 
+    The samples come from a state-only DOP853 pass, so the closure reported
+    for each member is checked by an integrator other than the corrector's.  The crest is refined by interpolating
+    gamma through the five samples around the highest one (error ~ h^5).
+    """
     P = len(thrust)
     model = hs.model
     T_hi = float(np.max(thrust))
@@ -139,10 +142,8 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
     Hs = []
     ok = True
     for k in range(P):
-        L = durations[k]
-        t = np.linspace(0.0, L, samples_per_arc)
-        arc = integrate_arc(hs, y, thrust[k], L, dense=True, t_eval=t)
-        Y = arc.samples[:N_Y]
+        Y = sample_arc(hs, y, thrust[k], durations[k], samples_per_arc)
+        t = np.linspace(0.0, durations[k], samples_per_arc)
         e_min = min(e_min, float(np.min(model.specific_energy_bar(Y[0], Y[1]))))
         m = Y.shape[1]
         Hs += list(np.asarray(hs.H.map(m)(Y, thrust[k])).ravel())
@@ -151,15 +152,17 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
             ok &= bool(np.all(HT <= 0) if thrust[k] == T_hi else np.all(HT >= 0))
         j = int(np.argmax(Y[0]))
         if Y[0, j] > best[0]:
-            best = (Y[0, j], (arc, t, j, L))
-        y = arc.y
-    arc, t, j, L = best[1]
-    lo, hi = t[max(j - 1, 0)], t[min(j + 1, t.size - 1)]
-    gam = lambda rr: float(arc.dense(rr)[2])
-    r_peak = t[j]
-    if gam(lo) * gam(hi) < 0:
-        r_peak = brentq(gam, lo, hi, xtol=1e-14)
-    M_peak = float(arc.dense(r_peak)[1])
+            best = (Y[0, j], (Y, t, j))
+        y = Y[:, -1]
+    Y, t, j = best[1]
+    lo = min(max(j - 2, 0), t.size - 5)
+    sl = slice(lo, lo + 5)
+    # gamma is smooth across the crest: the root of its quartic interpolant.
+    roots = np.roots(np.polyfit(t[sl] - t[j], Y[2, sl], 4))
+    real = roots[np.abs(roots.imag) < 1e-12].real + t[j]
+    inside = real[(real >= t[sl][0]) & (real <= t[sl][-1])]
+    r_peak = inside[np.argmin(np.abs(inside - t[j]))] if inside.size else t[j]
+    M_peak = float(np.polyval(np.polyfit(t[sl] - t[j], Y[1, sl], 4), r_peak - t[j]))
     Hs = np.array(Hs)
     return M_peak, e_min, float(np.ptp(Hs) / max(abs(np.mean(Hs)), 1e-300)), ok, float(
         np.max(np.abs(y - y0)))
@@ -190,12 +193,30 @@ def correct(hs, v_pred, t, thrust, settings: ContinuationSettings):
         if not np.all(np.isfinite(F)):
             return None, it, None, None, None
         if np.max(np.abs(R)) <= settings.tol * scale:
+            if getattr(hs, "integrator", "dop853") == "cvodes":
+                v = _polish_with_dop853(hs, v, v_pred, t, thrust, Jac, settings.tol * scale)
             return v, it, Jac, prop, J
         if it == settings.max_newton:
             break
         A = np.vstack([Jac, t])
         v = v - np.linalg.lstsq(A, F, rcond=None)[0]
     return None, settings.max_newton, None, None, None
+
+
+def _polish_with_dop853(hs, v, v_pred, t, thrust, Jac, tol):
+    """Chord steps on the DOP853 residual after a CVODES correction.
+
+    CVODES closes an orbit only to ~1e-11 (its global error); a chord step
+    with the CVODES Jacobian on the residual of a state-only DOP853 pass brings
+    the closure to the DOP853 level (~1e-13) for the price of one pass.
+    """
+    A = np.vstack([Jac, t])
+    for _ in range(3):
+        R = residual_and_jacobian(hs, v[:-1], thrust, H_target=v[-1], want_jacobian=False)[0]
+        if np.max(np.abs(R)) <= tol:
+            break
+        v = v - np.linalg.lstsq(A, np.append(R, t @ (v - v_pred)), rcond=None)[0]
+    return v
 
 
 def eigen_class(ev: np.ndarray, circle_tol: float = 1e-6) -> tuple:
@@ -289,7 +310,9 @@ def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationS
         sec = new - prev_v
         direction_t = sec / np.linalg.norm(sec)
         prev_v = new
-        ds = min(settings.max_step, ds * (1.5 if its <= 2 else (1.0 if its <= 4 else 0.5)))
+        # Three Gauss-Newton iterations is an easy correction (the third only
+        # confirms convergence): grow then; keep after four, shrink after more.
+        ds = min(settings.max_step, ds * (1.5 if its <= 3 else (1.0 if its <= 4 else 0.5)))
     else:
         result.stop_reason = f"reached max_members = {settings.max_members}"
     return result

@@ -39,6 +39,7 @@ class FamilyConfig:
     plots: bool
     text: str = ""
     start_fix: str = "H_equals_J"
+    integrator: str = "dop853"
 
 
 def load_family_config(path: str) -> FamilyConfig:
@@ -56,7 +57,10 @@ def load_family_config(path: str) -> FamilyConfig:
     if not isinstance(data, dict):
         raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
     _check_mapping(src, "", data, {"name", "start", "continuation", "limits", "tests", "crossings",
-                                   "output"})
+                                   "output", "integrator"})
+    integrator = data.get("integrator", "dop853")
+    if integrator not in ("dop853", "cvodes"):
+        raise ConfigError(src, "integrator", "dop853 or cvodes", integrator)
     name = data.get("name", os.path.splitext(os.path.basename(path))[0])
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(src, "name", "a non-empty string without '/'", name)
@@ -102,7 +106,7 @@ def load_family_config(path: str) -> FamilyConfig:
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
     return FamilyConfig(name, path, start.get("solution"), start.get("config"), start_H,
-                        DIRECTIONS[direction], st, tests, crossings, plots, text, fix)
+                        DIRECTIONS[direction], st, tests, crossings, plots, text, fix, integrator)
 
 
 def start_orbit(cfg: FamilyConfig, log=print):
@@ -124,6 +128,7 @@ def start_orbit(cfg: FamilyConfig, log=print):
         except SolutionFileError as exc:
             raise ConfigError(cfg.path, "start.solution", "a readable stored solution", str(exc)) from None
     hs = HamiltonianSystem(model_of(sol))
+    hs.integrator = cfg.integrator
     y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
     # The start orbit is closed as asked: free period (H = J), at a given H, or at the
     # stored period (a fixed-period direct solution, e.g. on the spherical Earth).

@@ -15,10 +15,10 @@ from .hamiltonian import HamiltonianSystem, N_Y
 
 DEFAULT_RTOL = 3e-14
 DEFAULT_ATOL = 3e-14
-# CVODES (Adams) for the variational equation: 8x faster than DOP853 on it,
-# y to 2e-14 and Phi to 1e-12 (benchmarks/bench_integrators.py).  State-only
-# integrations (closure checks, dense output) stay with DOP853, so the closure
-# of a shooting solution is confirmed by a second, independent method.
+# DOP853 is the default everywhere.  CVODES (Adams) integrates the variational
+# equation 8x faster, y to 2e-14 and Phi to 1e-12 on the flat optimum's first
+# arc (benchmarks/bench_integrators.py), but over whole families its closure
+# scatters up to 1e-10, so it is opt-in: set hs.integrator = "cvodes".
 CVODES_TOL = 1e-14
 
 
@@ -32,9 +32,40 @@ def _cvodes_variational(hs: HamiltonianSystem):
         ode = p[1] * hs.variational_with_cost(z, p[0])
         I = ca.integrator("variational", "cvodes", {"x": z, "p": p, "ode": ode}, 0.0, 1.0,
                           {"abstol": CVODES_TOL, "reltol": CVODES_TOL,
-                           "linear_multistep_method": "adams", "max_num_steps": 200000})
+                           "linear_multistep_method": "adams", "max_num_steps": 20000,
+                           "disable_internal_warnings": True})
         hs._cvodes_variational = I
     return I
+
+
+def sample_arc(hs: HamiltonianSystem, y0, T: float, length: float, samples: int,
+               method: str = "dop853") -> np.ndarray:
+    """y at `samples` equally spaced ranges of an arc (ends included), by DOP853 or CVODES.
+
+    Returns
+    -------
+    ndarray, shape (6, samples)
+    """
+    if method == "dop853":
+        t = np.linspace(0.0, float(length), samples)
+        return integrate_arc(hs, y0, T, length, t_eval=t).samples[:N_Y]
+    cache = hs.__dict__.setdefault("_cvodes_samplers", {})
+    I = cache.get(samples)
+    if I is None:
+        import casadi as ca
+        y = ca.SX.sym("y", N_Y)
+        p = ca.SX.sym("p", 2)
+        grid = list(np.linspace(0.0, 1.0, samples)[1:])
+        I = ca.integrator("sampler", "cvodes", {"x": y, "p": p, "ode": p[1] * hs.rhs(y, p[0])},
+                          0.0, grid, {"abstol": CVODES_TOL, "reltol": CVODES_TOL,
+                                      "linear_multistep_method": "adams", "max_num_steps": 20000,
+                                      "disable_internal_warnings": True})
+        cache[samples] = I
+    try:
+        out = np.asarray(I(x0=np.asarray(y0, float), p=[float(T), float(length)])["xf"])
+    except RuntimeError as exc:
+        raise RuntimeError(f"arc integration failed: {exc}") from None
+    return np.hstack([np.asarray(y0, float)[:, None], out])
 
 
 @dataclass
@@ -82,12 +113,15 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
                   t_eval=None, method: str | None = None) -> ArcResult:
     """Integrate y' = K H_y over an arc of constant thrust T and given length.
 
-    method: "cvodes" or "dop853"; by default CVODES for a plain variational
-    pass and DOP853 whenever samples or dense output are asked for.
+    method: "cvodes" or "dop853"; by default hs.integrator ("dop853" unless
+    set) for a plain variational pass, and DOP853 whenever samples or dense
+    output are asked for.
     """
     y0 = np.asarray(y0, dtype=float)
     if method is None:
-        method = "cvodes" if variational and not dense and t_eval is None else "dop853"
+        wants_cvodes = getattr(hs, "integrator", "dop853") == "cvodes"
+        method = "cvodes" if wants_cvodes and variational and not dense and t_eval is None \
+            else "dop853"
     if method == "cvodes":
         if not variational or dense or t_eval is not None:
             raise ValueError("the CVODES path integrates the variational system end to end only")

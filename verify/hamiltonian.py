@@ -101,6 +101,7 @@ class HamiltonianSystem:
         self.ell_x = ca.Function("ell_x", [y, T], [ca.substitute(ca.jacobian(model.ell, x), u, u_star)],
                                  ["y", "T"], ["ell_x"])
         self.K = symplectic_K()
+        self.integrator = "dop853"   # or "cvodes" (verify/flow.py)
 
     # Numeric conveniences (numpy in, numpy out).
     def dy(self, y, T) -> np.ndarray:
