@@ -1,0 +1,132 @@
+"""Families of periodic extremals, H = J crossings, the spherical Earth (issue 5)."""
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from verify.cli import main as verify_main
+from verify.family import load_family_config, run_family, write_family
+from verify.family_cli import main as family_main
+from .conftest import ROOT
+
+
+def family_config(tmp_path, name, **data):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(dict(name=name, **data)))
+    return load_family_config(str(path))
+
+
+@pytest.fixture(scope="module")
+def flat_family(flat_run, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("flat_family")
+    cfg = family_config(tmp, "flat_small", start={"solution": flat_run[1]},
+                        continuation={"direction": "decreasing_mach", "step": 0.05, "max_step": 0.2,
+                                      "members": 45},
+                        limits={"mach": [2.0, 9.0]}, integrator="cvodes")
+    run = run_family(cfg, log=lambda *a: None)
+    return cfg, run, write_family(run, cfg, str(tmp / "out")), tmp / "out"
+
+
+@pytest.fixture(scope="module")
+def spherical_family(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sph_family")
+    cfg = family_config(tmp, "sph_small", start={"config": f"{ROOT}/configs/spherical_direct.yaml",
+                                                 "fix": "period"},
+                        continuation={"direction": "decreasing_mach", "step": 0.05, "max_step": 0.2,
+                                      "members": 45},
+                        limits={"mach": [1.5, 12.0]}, integrator="cvodes")
+    run = run_family(cfg, log=lambda *a: None)
+    return cfg, run, write_family(run, cfg, str(tmp / "out")), tmp / "out"
+
+
+def test_flat_family_passes_the_fold_near_mach_2_5(flat_family):
+    _, run, summary, _ = flat_family
+    assert any(2.4 < m < 2.6 for m in summary["folds"]), summary["folds"]
+    M = [m.peak_altitude_mach for m in run["members"]]
+    assert min(M) < 2.55 and M[0] > 3.0   # came back up in Mach after the fold
+
+
+def test_flat_crossings_include_the_direct_optimum(flat_family, flat_run):
+    _, run, summary, _ = flat_family
+    J_direct = flat_run[0].solution.J
+    best = min(summary["crossings"], key=lambda c: abs(c["peak_altitude_mach"] - 6.38))
+    assert abs(best["J"] - J_direct) / J_direct < 1e-8
+    assert best["verdict"] == "locally_minimizing"
+    others = [c for c in summary["crossings"] if c is not best]
+    assert others, "the crossing near the cusp is reported too"
+    near_cusp = others[0]
+    # Measured: M = 2.5259, not_minimizing (descent direction of the direct second variation;
+    # its non-unity eigenvalues include a pair on the unit circle).
+    assert 2.45 < near_cusp["peak_altitude_mach"] < 2.6
+    assert near_cusp["verdict"] == "not_minimizing"
+    assert any(abs(abs(complex(*z)) - 1) < 1e-6 and abs(complex(*z) - 1) > 1e-3
+               for z in near_cusp["eigenvalues"])
+
+
+def test_every_member_closes_and_conserves_H(flat_family, spherical_family):
+    for _, run, summary, _ in (flat_family, spherical_family):
+        assert summary["max_closure"] <= 1e-11
+        assert summary["max_H_variation"] <= 1e-10
+        for b in summary["branches"]:
+            assert b["cos_angle_tangent_vs_y_H"] > 1 - 1e-8    # first step along y_H
+
+
+def test_spherical_family_crossings_and_verdicts(spherical_family):
+    _, run, summary, _ = spherical_family
+    cross = sorted(summary["crossings"], key=lambda c: c["peak_altitude_mach"])
+    # The paper: H = J at M = 2.58 and 3.77.  Measured here: 2.5768 and 3.7991.
+    low = [c for c in cross if 2.5 < c["peak_altitude_mach"] < 2.65]
+    high = [c for c in cross if 3.7 < c["peak_altitude_mach"] < 3.85]
+    assert len(low) == 1 and len(high) == 1, [c["peak_altitude_mach"] for c in cross]
+    low, high = low[0], high[0]
+    # M ~ 3.8: two non-unity eigenvalues on the unit circle.
+    on_circle = [z for z in high["eigenvalues"]
+                 if abs(abs(complex(*z)) - 1) < 1e-6 and abs(complex(*z) - 1) > 1e-3]
+    assert len(on_circle) == 2
+    # M ~ 2.58: all off the circle, but P(r) unbounded for every candidate; not minimizing.
+    assert all(abs(abs(complex(*z)) - 1) > 1e-3 for z in low["eigenvalues"]
+               if abs(complex(*z) - 1) > 1e-3)
+    assert low["riccati_bounded"] is False
+    assert low["verdict"] == "not_minimizing" and high["verdict"] == "not_minimizing"
+    # Saving against steady cruise at the same minimum specific energy: paper 4.5 %,
+    # measured 4.16 %.
+    assert 4.0 < low["saving_percent"] < 4.4
+
+
+def test_family_files_and_crossing_solutions_verify(flat_family, capsys):
+    cfg, run, summary, out = flat_family
+    for f in ("family.npz", "family.csv", "summary.json"):
+        assert (out / f).exists()
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("members", "crossings", "folds", "unit_circle_events"):
+        assert key in s
+    for c in s["crossings"]:
+        for key in ("peak_altitude_mach", "J", "H", "period", "saving_percent", "verdict"):
+            assert key in c
+    rows = list(csv.DictReader(open(out / "family.csv")))
+    assert len(rows) == s["members"] == len(run["members"])
+    with np.load(out / "family.npz", allow_pickle=False) as z:
+        assert z["J"].shape == (s["members"],) and int(z["format_version"]) == 1
+    sol = out / "crossings" / "0" / "solution.npz"
+    assert verify_main([str(sol), "--json", str(out / "v.json")]) == 0
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("data,key", [
+    ({"start": {"solution": "x.npz"}, "colour": 1}, "colour"),
+    ({"start": {}}, "start"),
+    ({"start": {"solution": "x.npz"}, "continuation": {"direction": "up"}}, "continuation.direction"),
+    ({"start": {"solution": "x.npz"}, "continuation": {"step": -1}}, "continuation.step"),
+    ({"start": {"solution": "x.npz", "fix": "H"}}, "start.H"),
+    ({"start": {"solution": "x.npz"}, "integrator": "euler"}, "integrator"),
+    ({"start": {"solution": "missing.npz"}}, "start.solution"),
+])
+def test_family_bad_input(tmp_path, capsys, data, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert family_main([str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and key in err, err
