@@ -165,24 +165,7 @@ class OrbitGrid:
         -------
         ndarray, shape (m, q)
         """
-        values = np.atleast_2d(values)
-        durations = np.asarray(durations, dtype=float)
-        period = durations.sum()
-        r_query = np.mod(np.atleast_1d(np.asarray(r_query, dtype=float)), period)
-        starts = np.concatenate([[0.0], np.cumsum(durations)])
-        out = np.empty((values.shape[0], r_query.size))
-        done = np.zeros(r_query.size, dtype=bool)
-        for p, k0, N, frac, start in self.segments():
-            a = starts[p] + start * durations[p]
-            b = a + frac * durations[p]
-            mask = (~done) & (r_query >= a) & (r_query <= b)
-            if not np.any(mask):
-                continue
-            tau = 2.0 * (r_query[mask] - a) / (b - a) - 1.0
-            idx = [(k0 + j) % self.n for j in range(N + 1)]
-            out[:, mask] = values[:, idx] @ interpolation_matrix(state_points(N), tau).T
-            done |= mask
-        return out
+        return _piecewise_interpolate(self, values, durations, r_query, collocated=False)
 
 
 def interpolate_collocated(grid: OrbitGrid, values: np.ndarray, durations, r_query) -> np.ndarray:
@@ -202,6 +185,15 @@ def interpolate_collocated(grid: OrbitGrid, values: np.ndarray, durations, r_que
     -------
     ndarray, shape (m, q)
     """
+    return _piecewise_interpolate(grid, values, durations, r_query, collocated=True)
+
+
+def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocated: bool):
+    """Walk the segments and evaluate each one's Lagrange polynomial at the queries in it.
+
+    collocated=False: the polynomial of degree N through the N + 1 state points;
+    collocated=True: the one of degree N - 1 through the N collocation points.
+    """
     values = np.atleast_2d(values)
     durations = np.asarray(durations, dtype=float)
     period = durations.sum()
@@ -216,6 +208,10 @@ def interpolate_collocated(grid: OrbitGrid, values: np.ndarray, durations, r_que
         if not np.any(mask):
             continue
         tau = 2.0 * (r_query[mask] - a) / (b - a) - 1.0
-        out[:, mask] = values[:, k0:k0 + N] @ interpolation_matrix(lgr_nodes(N)[0], tau).T
+        if collocated:
+            out[:, mask] = values[:, k0:k0 + N] @ interpolation_matrix(lgr_nodes(N)[0], tau).T
+        else:
+            idx = [(k0 + j) % grid.n for j in range(N + 1)]
+            out[:, mask] = values[:, idx] @ interpolation_matrix(state_points(N), tau).T
         done |= mask
     return out

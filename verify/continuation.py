@@ -22,7 +22,7 @@ import numpy as np
 
 from .flow import integrate_arc, sample_arc
 from .hamiltonian import HamiltonianSystem, N_X, N_Y
-from .monodromy import jump_matrix, spectrum
+from .monodromy import compose_monodromy
 from .shooting import Orbit, residual_and_jacobian
 
 
@@ -106,24 +106,14 @@ def tangent(Jac: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
 
 def generalized_eigenvector(hs: HamiltonianSystem, orbit_y0, thrust, durations, prop) -> np.ndarray:
     """y_H with (Phi - I) y_H = ydot(0), from the monodromy with jumps (least squares)."""
-    P = len(thrust)
-    Phi = np.eye(N_Y)
-    for k in range(P):
-        Phi = prop.Phis[k] @ Phi
-        if P > 1:
-            Phi = jump_matrix(hs, prop.y_starts[k + 1], thrust[k], thrust[(k + 1) % P]) @ Phi
+    Phi = monodromy_from_prop(hs, thrust, prop)
     v = hs.dy(orbit_y0, thrust[0])
     return np.linalg.lstsq(Phi - np.eye(N_Y), v, rcond=None)[0], Phi
 
 
 def monodromy_from_prop(hs, thrust, prop) -> np.ndarray:
-    P = len(thrust)
-    Phi = np.eye(N_Y)
-    for k in range(P):
-        Phi = prop.Phis[k] @ Phi
-        if P > 1:
-            Phi = jump_matrix(hs, prop.y_starts[k + 1], thrust[k], thrust[(k + 1) % P]) @ Phi
-    return Phi
+    """The monodromy (jumps included) from the arc transitions of a shooting pass."""
+    return compose_monodromy(hs, thrust, prop.y_starts, prop.Phis)
 
 
 def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc: int = 121):

@@ -72,6 +72,17 @@ def monodromy(hs: HamiltonianSystem, orbit: Orbit, **tol) -> Monodromy:
     return Monodromy(Phi, arc_Phis, jumps, ys, hs.dy(orbit.y0, orbit.thrust[0]))
 
 
+def compose_monodromy(hs: HamiltonianSystem, thrust, y_starts, arc_Phis) -> np.ndarray:
+    """Phi(r_p^+, 0^+) = S_0 Phi_{P-1} ... S_1 Phi_0 from arc transitions and switch jumps."""
+    P = len(thrust)
+    Phi = np.eye(N_Y)
+    for k in range(P):
+        Phi = arc_Phis[k] @ Phi
+        if P > 1:
+            Phi = jump_matrix(hs, y_starts[k + 1], thrust[k], thrust[(k + 1) % P]) @ Phi
+    return Phi
+
+
 def symplectic_defect(Phi: np.ndarray, K: np.ndarray) -> float:
     """max |Phi^T K Phi - K|, zero for a symplectic matrix."""
     return float(np.max(np.abs(Phi.T @ K @ Phi - K)))
