@@ -41,6 +41,18 @@ def format_summary(s: dict) -> str:
         f"active bounds       {', '.join(s['active_bounds']) or 'none'}",
         f"iterations          {s['iterations']}   solve {s['solve_seconds']:.3f} s, build {s['build_seconds']:.3f} s",
     ]
+    if s.get("structure_detection"):
+        arcs = " -> ".join(f"{a['thrust']} {a.get('duration', a['detected_duration']):.6g}"
+                           for a in s["structure"])
+        lines.append(f"structure (auto)    {arcs}  (switches from roots of H_T)")
+        for w in s.get("warnings", []):
+            lines.append(f"WARNING: {w}")
+    if s.get("mesh_history"):
+        h = s["mesh_history"]
+        errors = " -> ".join(f"{p['max_error']:.1e}" for p in h)
+        state = "converged" if h[-1].get("converged") else "NOT converged"
+        lines.append(f"mesh refinement     {len(h)} passes: error {errors}, "
+                     f"{h[-1]['n_points']} points ({state})")
     if s.get("degenerate_period"):
         lines.append("WARNING: the period collapsed to its lower limit: this is chattering "
                      "steady cruise, not an orbit")

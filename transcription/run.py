@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from problems import CruiseModel, steady_cruise
-from .analysis import diagnostics, steady_reference
+from .analysis import diagnostics, hamiltonian_values, steady_reference
 from .config import ConfigError, RunConfig
 from .mesh import OrbitGrid, PhaseMesh, interpolate_collocated
 from .nlp import Guess, NLPResult, PeriodicCollocationNLP
@@ -192,6 +192,9 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
         X=result.X, U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
         config_text=cfg.text)
     summary = make_summary(model, sol, result, cfg)
+    # The along-orbit values of the summary go into the stored file as well.
+    H, H_T, H_uu = hamiltonian_values(model, sol)
+    sol.along = {"H": H, "H_T": H_T, "H_CL_CL": H_uu, "lambda_M": sol.lam[1].copy()}
     if structure is not None:
         summary["structure"] = structure.as_summary(sol.durations if len(levels) == len(
             structure.levels) else None)

@@ -56,6 +56,9 @@ class OrbitSolution:
         Solver statistics (iterations, seconds, ...).
     config_text : str
         The YAML that produced the run.
+    along : dict of ndarray, shape (n,) each
+        Optional along-orbit values at the grid points (H, H_T, ...), stored
+        as "along_<name>"; not needed to read the orbit back.
     """
 
     earth: str
@@ -71,6 +74,7 @@ class OrbitSolution:
     status: str = "optimal"
     stats: dict = field(default_factory=dict)
     config_text: str = ""
+    along: dict = field(default_factory=dict)
 
     @property
     def grid(self) -> OrbitGrid:
@@ -127,6 +131,9 @@ def solution_arrays(sol: OrbitSolution) -> dict:
         "J": np.array(float(sol.J)),
         "n_phases": np.array(len(sol.meshes)),
     }
+    arrays["along_range"] = r
+    for name, values in sol.along.items():
+        arrays[f"along_{name}"] = np.asarray(values, float)
     starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
     for p, sl in enumerate(_phase_slices(grid)):
         end = sl.stop % n
@@ -178,6 +185,8 @@ def load_solution(path: str) -> OrbitSolution:
             meshes=meshes, X=np.hstack(X), U=np.hstack(U), lam=np.hstack(lam),
             J=float(data["J"]), status=str(data["status"]),
             stats=json.loads(str(data["stats_json"])), config_text=str(data["config_yaml"]),
+            along={k[len("along_"):]: data[k] for k in data if k.startswith("along_")
+                   and k != "along_range"},
         )
     except KeyError as exc:
         raise SolutionFileError(f"{path}: key {exc.args[0]!r} missing") from None

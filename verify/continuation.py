@@ -222,6 +222,21 @@ def eigen_class(ev: np.ndarray, circle_tol: float = 1e-6) -> tuple:
             int(np.sum(~real & off)))
 
 
+def describe_transition(before: tuple, after: tuple) -> str:
+    """Name a change of the eigenvalue classes (on circle, real+, real-, complex quadruple)."""
+    text = f"eigenvalue class (on circle, real+, real-, complex) {before} -> {after}"
+    d_on, d_pos, d_neg, d_quad = (a - b for a, b in zip(after, before))
+    if d_on * d_neg < 0:
+        text += ": a pair passes through -1 (period doubling)"
+    elif d_on * d_pos < 0:
+        text += ": a pair passes through +1"
+    elif d_on * d_quad < 0:
+        text += ": Krein collision (a complex quadruple leaves or joins the circle)"
+    elif d_pos * d_quad < 0 or d_neg * d_quad < 0:
+        text += ": two real pairs collide off the circle"
+    return text
+
+
 def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationSettings,
                     progress=None) -> FamilyResult:
     """Trace the family through `start` (a converged orbit, any H)."""
@@ -277,12 +292,8 @@ def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationS
                                            prev_m.H, "peak-altitude Mach turns"))
         cls = eigen_class(m.eigenvalues)
         if cls != prev_class:
-            near_minus_one = bool(np.any(np.abs(m.eigenvalues + 1) < 0.05) or
-                                  np.any(np.abs(prev_m.eigenvalues + 1) < 0.05))
-            result.events.append(Event(
-                "unit_circle", m.index, m.peak_altitude_mach, m.H,
-                f"eigenvalue class (on circle, real+, real-, complex) {prev_class} -> {cls}"
-                + (" near -1: period doubling" if near_minus_one else "")))
+            result.events.append(Event("unit_circle", m.index, m.peak_altitude_mach, m.H,
+                                       describe_transition(prev_class, cls)))
             prev_class = cls
         if (m.H - m.J) * (prev_m.H - prev_m.J) < 0:
             result.events.append(Event("H_equals_J", m.index, m.peak_altitude_mach, m.H,
