@@ -130,3 +130,14 @@ def test_family_bad_input(tmp_path, capsys, data, key):
     assert family_main([str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(path) in err and key in err, err
+
+
+def test_family_figures_are_drawn_from_the_stored_files(flat_family, spherical_family, tmp_path):
+    from verify.figures import family_figures
+    for (_, _, _, out), expected in ((flat_family, {"fig1_family.png", "fig2_crossing.png"}),
+                                     (spherical_family, {"fig7_family.png",
+                                                         "fig8_periodic_vs_steady.png"})):
+        d = tmp_path / out.name / "figs"
+        paths = family_figures(str(out / "family.npz"), str(out / "summary.json"), str(d))
+        assert {os.path.basename(p) for p in paths} == expected
+        assert all(os.path.getsize(p) > 10000 for p in paths)

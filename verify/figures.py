@@ -57,7 +57,10 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
         # Fig. 2: the crossing of least J in detail.
         c = min(cross, key=lambda c: c["J"])
         Mc = c["peak_altitude_mach"]
-        sel = np.abs(M - Mc) < 0.25
+        # A contiguous stretch of the family around the crossing (a Mach window
+        # would also catch the other branch at the same Mach).
+        i = min(c["between_members"])
+        sel = slice(max(i - 8, 0), min(i + 9, M.size))
         fig, ax = plt.subplots(figsize=(6.6, 4.8))
         ax.plot(M[sel], J[sel], "o-", ms=3, color="tab:blue", label="J")
         ax.plot(M[sel], H[sel], "s--", ms=3, color="tab:red", label="H")
