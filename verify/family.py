@@ -235,11 +235,14 @@ def run_family(cfg: FamilyConfig, log=print) -> dict:
             log(f"H = J crossing {len(crossings) - 1}: M {M_peak:.5f}  J {shot.orbit.J:.12f}  "
                 f"verdict {ver.report['verdict']} ({ver.report['reason']})")
     if cfg.tests == "full":
-        # The second-order tests of each member as a fixed-H orbit (H = J holds only
-        # at the crossings, so transversality is not asked of the others).
+        # Members with H != J are not extremals of the free-period problem, so they
+        # get no verdict: only the Legendre-Clebsch and second-order conditions
+        # (ii)-(v), as tests of the orbit, with the ones that fail named.
         for m in members:
             closed = shoot(hs, m.y0, m.durations, thrust, orbit.thrust_levels, H_target=m.H)
-            m.verdict = verify_orbit(hs, closed, free_period=False).report["verdict"]
+            rep = verify_orbit(hs, closed, free_period=False, direct_check=False).report
+            failed = [k for k, v in rep["conditions"].items() if k != "first_order" and not v["pass"]]
+            m.verdict = "second-order tests pass" if not failed else "fail: " + " ".join(failed)
     return {"hs": hs, "members": members, "events": events, "stops": stops,
             "crossings": crossings, "failed_crossings": failed, "start_solution": sol,
             "seconds": time.perf_counter() - t0}
@@ -303,7 +306,7 @@ def family_arrays(run: dict) -> dict:
         "closure": np.array([m.closure for m in ms]),
         "H_variation": np.array([m.H_variation for m in ms]),
         "newton_iterations": np.array([m.newton_iterations for m in ms]),
-        "verdict": np.array([m.verdict or "" for m in ms]),
+        "member_tests": np.array([m.verdict or "" for m in ms]),
         "events_json": np.array(json.dumps(run["events"])),
         "earth": np.array(run["hs"].model.earth),
         "parameters_json": np.array(json.dumps(run["hs"].model.params.as_dict())),
@@ -320,7 +323,7 @@ def family_csv(run: dict) -> str:
     w.writerow(["index", "s", "H", "J", "H_minus_J", "period"] + [f"arc{k}" for k in range(P)]
                + ["peak_altitude_mach", "min_energy_bar", "closure", "H_variation",
                   "newton_iterations"] + [f"eig{k}_{p}" for k in range(6) for p in ("re", "im")]
-               + ["verdict"])
+               + ["member_tests"])
     for m in run["members"]:
         w.writerow([m.index, f"{m.s:.10g}", f"{m.H:.15g}", f"{m.J:.15g}", f"{m.H - m.J:.6e}",
                     f"{m.period:.15g}"] + [f"{d:.15g}" for d in m.durations]
