@@ -218,3 +218,42 @@ def test_verify_rejects_bad_files(flat_run, tmp_path, capsys):
         code, err = _bad_verify(path, capsys)
         assert code == 2, path
         assert len(err.splitlines()) == 1 and str(path) in err and word in err, err
+
+
+def test_perturbed_input_is_never_called_minimizing(flat_run, tmp_path, capsys):
+    """Costates flipped in sign: the shooting either fails cleanly (exit 1) or finds
+    an extremal that is not called minimizing."""
+    from transcription.solution import load_solution, save_solution
+    sol = load_solution(flat_run[1])
+    sol.lam = -sol.lam
+    path = tmp_path / "flipped.npz"
+    save_solution(sol, str(path))
+    code = verify_main([str(path), "--json", str(tmp_path / "v.json")])
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    rep = json.loads((tmp_path / "v.json").read_text())
+    assert code in (0, 1)
+    assert rep["verdict"] != "locally_minimizing"
+
+
+def test_fixed_period_solution_is_verified_at_its_period(tmp_path, capsys):
+    from transcription.config import load_config
+    from transcription.run import solve
+    from transcription.solution import save_solution
+    from .conftest import ROOT
+    cfg = load_config(f"{ROOT}/configs/spherical_direct.yaml")
+    cfg.solver["print_level"] = 0
+    res = solve(cfg)
+    assert res.summary["status"] == "optimal" and res.summary["period_fixed"]
+    assert res.summary["active_bounds"] == [] and not res.summary["degenerate_period"]
+    path = tmp_path / "solution.npz"
+    save_solution(res.solution, str(path))
+    assert verify_main([str(path)]) == 0
+    capsys.readouterr()
+    rep = json.loads((tmp_path / "verification.json").read_text())
+    assert rep["period_mode"] == "fixed"
+    assert abs(rep["period"] - 1.2) < 1e-13
+    assert rep["closure"] < 1e-11
+    # H != J is allowed here, and the fixed-period reduced Hessian is positive definite.
+    assert abs(rep["H_minus_J"]) > 1e-3
+    assert rep["direct_second_variation"]["positive"]

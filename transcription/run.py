@@ -185,6 +185,8 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
                     "solve_seconds": s.solve_seconds, "J": s.J} for name, s in stages],
         "ipopt_status": result.message,
         "guess": guess_kind,
+        "period_fixed": bool("period" in cfg.bounds
+                             and cfg.bounds["period"][0] == cfg.bounds["period"][1]),
     }
     sol = OrbitSolution(
         earth=cfg.earth, parameters=cfg.parameters.as_dict(), thrust_levels=list(levels),

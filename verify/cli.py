@@ -35,9 +35,12 @@ def format_table(rep: dict) -> str:
          fo["pass"]),
         ("(i) Legendre-Clebsch", f"min H_CLCL {c['legendre_clebsch']['min_H_CL_CL']:.4g}",
          c["legendre_clebsch"]["pass"]),
-        ("(ii) Riccati", f"P0 from {c['riccati']['chosen']}: min sigma(X1) "
-                         f"{_fmt(c['riccati']['min_sigma_X1'])}, max |P| {_fmt(c['riccati']['max_norm_P'], '.4g')}, "
-                         f"det sign changes {c['riccati']['det_sign_changes']}", c["riccati"]["pass"]),
+        ("(ii) Riccati", (f"P0 from {c['riccati']['chosen']}: min sigma(X1) "
+                          f"{_fmt(c['riccati']['min_sigma_X1'])}, max |P| "
+                          f"{_fmt(c['riccati']['max_norm_P'], '.4g')}, det sign changes "
+                          f"{c['riccati']['det_sign_changes']}") if c["riccati"]["chosen"] else
+         f"no real symmetric P(0) among {c['riccati']['candidates_tried']} invariant subspaces",
+         c["riccati"]["pass"]),
         ("(iii) unit circle", f"min ||mu|-1| {_fmt(c['eigenvalues_off_unit_circle']['min_distance_to_unit_circle'])}, "
                               f"unity pair |mu-1| {_fmt(rep['conditions']['eigenvalues_off_unit_circle']['unity_pair_deviation'])}, "
                               f"dr_p/dH {rep['d_period_d_H']:.4g}", c["eigenvalues_off_unit_circle"]["pass"]),
@@ -72,6 +75,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="verify", description=__doc__.splitlines()[0])
     parser.add_argument("solution", help="a solution.npz written by optimize")
     parser.add_argument("--json", help="output file (default verification.json beside the solution)")
+    parser.add_argument("--period", choices=("auto", "free", "fixed"), default="auto",
+                        help="verify as a free-period orbit (H = J) or at its stored period; "
+                             "auto: fixed when the run that wrote it held the period")
     args = parser.parse_args(argv)
     try:
         sol = load_solution(args.solution)
@@ -95,7 +101,9 @@ def main(argv=None) -> int:
         print(f"verify: error: {args.solution}: key 'parameters_json': {exc}", file=sys.stderr)
         return 2
     y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
-    shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels)
+    fixed = args.period == "fixed" or (args.period == "auto" and bool(sol.stats.get("period_fixed")))
+    shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels,
+                 period_target=sol.period if fixed else None)
     out = args.json or os.path.join(os.path.dirname(os.path.abspath(args.solution)), "verification.json")
     if not shot.success:
         rep = {"converged": False, "message": shot.message, "shooting_history": shot.history,
@@ -104,8 +112,11 @@ def main(argv=None) -> int:
         print(f"verify: shooting did not converge ({shot.message}; residual {shot.residual_norm:.3e} "
               f"after {shot.iterations} iterations)", file=sys.stderr)
         return 1
-    ver = verify_orbit(hs, shot)
+    ver = verify_orbit(hs, shot, free_period=not fixed)
     rep = ver.report
+    rep["period_mode"] = "fixed" if fixed else "free"
+    if fixed:
+        rep["reason"] += " (as a fixed-period orbit: H = J is not required)"
     rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"])
     rep["seconds"] = time.perf_counter() - t0
     rep["solution"] = os.path.abspath(args.solution)

@@ -23,11 +23,17 @@ from .store import orbit_to_solution
 MESHES = ((5, 7), (10, 7))
 
 
-def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: int) -> dict:
-    """Lowest eigenvalues of the reduced Hessian on one mesh, scaled by the grid size."""
+def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: int,
+                    fixed_period: bool = False) -> dict:
+    """Lowest eigenvalues of the reduced Hessian on one mesh, scaled by the grid size.
+
+    With fixed_period the NLP also holds sum(durations) = r_p; its multiplier
+    is (J - H)/r_p, from stationarity in the phase durations.
+    """
     sol = orbit_to_solution(hs, orbit, segments, degree)
     grid = sol.grid
-    nlp = PeriodicCollocationNLP(hs.model, grid, sol.thrust, {}, build_solver=False)
+    bounds = {"period": (sol.period, sol.period)} if fixed_period else {}
+    nlp = PeriodicCollocationNLP(hs.model, grid, sol.thrust, bounds, build_solver=False)
     lam_g = ca.MX.sym("lam_g", nlp.g.shape[0])
     L = nlp.f + ca.dot(lam_g, nlp.g)
     fun = ca.Function("second_order", [nlp.z, lam_g],
@@ -35,6 +41,8 @@ def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: 
                        ca.gradient(nlp.f, nlp.z)])
     z = nlp.pack(sol.durations, sol.X, sol.U)
     mu = (-sol.lam * grid.weights[None, :] / sol.period).ravel(order="F")
+    if fixed_period:
+        mu = np.append(mu, (orbit.J - orbit.H) / sol.period)
     H, Jg, gf = (np.asarray(v) for v in fun(z, mu))
     kkt = float(np.max(np.abs(gf.ravel() + Jg.T @ mu)))
     _, sv, Vt = np.linalg.svd(Jg)
@@ -47,13 +55,14 @@ def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: 
             "negative_count": int(np.sum(ev < -1e-9 * np.max(np.abs(ev))))}
 
 
-def direct_second_variation(hs: HamiltonianSystem, orbit: Orbit, meshes=MESHES) -> dict:
+def direct_second_variation(hs: HamiltonianSystem, orbit: Orbit, meshes=MESHES,
+                            fixed_period: bool = False) -> dict:
     """The reduced-Hessian test on two meshes; negative only if both agree.
 
     Returns a dict with "negative" (a converged descent direction exists),
     "positive" (positive definite on both meshes) and the per-mesh figures.
     """
-    results = [reduced_hessian(hs, orbit, s, d) for s, d in meshes]
+    results = [reduced_hessian(hs, orbit, s, d, fixed_period) for s, d in meshes]
     lows = [r["lowest_scaled"][0] for r in results]
     agree = abs(lows[0] - lows[1]) <= 0.2 * max(abs(lows[0]), abs(lows[1]))
     negative = all(v < 0 for v in lows) and agree

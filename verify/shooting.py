@@ -231,8 +231,17 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
     R = Jac = None
     message = "maximum iterations reached"
     success = False
+    J = H0 = float("nan")
+    prop = None
     for it in range(max_iter + 1):
-        R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True, period_target, **int_tol)
+        try:
+            R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True,
+                                                        period_target, **int_tol)
+        except (RuntimeError, ValueError) as exc:
+            # The iterate left the region where the flow can be integrated.
+            message = f"diverged: {exc}"
+            history.append(float("inf"))
+            break
         nfev += prop.nfev
         norm = float(np.max(np.abs(R)))
         history.append(norm)
@@ -244,7 +253,7 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
         step = -np.linalg.lstsq(Jac, R, rcond=None)[0]
         # Full Gauss-Newton steps converge here even when the first one raises the
         # residual (the family direction is curved); damp only a step that blows up.
-        alpha = 1.0
+        alpha, accepted = 1.0, False
         for _ in range(12):
             trial = w + alpha * step
             if np.all(trial[N_Y:] > 0):
@@ -252,10 +261,14 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
                     Rt = residual_and_jacobian(hs, trial, thrust, H_target, anchor, False,
                                                period_target, **int_tol)[0]
                     if np.all(np.isfinite(Rt)) and np.max(np.abs(Rt)) < max(1e3 * norm, 1e-8):
+                        accepted = True
                         break
                 except (RuntimeError, ValueError):
                     pass
             alpha *= 0.5
+        if not accepted:
+            message = "no step along the Gauss-Newton direction could be integrated"
+            break
         w = trial
         if np.max(np.abs(alpha * step)) <= 1e-15 * scale:
             message = "step below round-off before the residual met the tolerance"
@@ -265,4 +278,4 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
             break
     orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(J), H=float(H0))
     return ShootingResult(success, message, orbit, len(history) - 1, history[-1], history, nfev,
-                          Jac, R, prop.dJ, H_target)
+                          Jac, R, prop.dJ if prop is not None else None, H_target)

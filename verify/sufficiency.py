@@ -242,7 +242,8 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
                              "with_bounded_P": riccati_pass},
     }
 
-    direct = direct_second_variation(hs, orbit) if (direct_check and free_period) else None
+    direct = direct_second_variation(hs, orbit, fixed_period=not free_period) if direct_check \
+        else None
     necessary_failures = []
     if not check.sign_consistent:
         necessary_failures.append("the switching function changes sign inside an arc (Pontryagin)")
@@ -269,6 +270,9 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
             "; the direct reduced Hessian is positive definite" if direct is not None else "")
     else:
         verdict, reason = "inconclusive", "sufficient condition(s) fail: " + ", ".join(failed)
+        if direct is not None and direct["positive"]:
+            reason += ("; the direct reduced Hessian is positive definite on both meshes, which "
+                       "supports but does not prove a minimum")
 
     report = {
         "converged": bool(shot.success),
