@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     rep["period_mode"] = "fixed" if fixed else "free"
     if fixed:
         rep["reason"] += " (as a fixed-period orbit: H = J is not required)"
-    rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"])
+    rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
     rep["seconds"] = time.perf_counter() - t0
     rep["solution"] = os.path.abspath(args.solution)
     write_atomic(out, (json.dumps(rep, indent=2, default=float) + "\n").encode())

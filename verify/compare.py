@@ -5,32 +5,19 @@ import numpy as np
 
 from transcription.mesh import interpolate_collocated
 from transcription.solution import OrbitSolution
-from .flow import integrate_arc
+from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem, N_X
 from .shooting import Orbit
 
 
-def indirect_at(hs: HamiltonianSystem, orbit: Orbit, *r_queries: np.ndarray) -> list:
+def indirect_at(hs: HamiltonianSystem, orbit: Orbit, *r_queries: np.ndarray, dense=None) -> list:
     """y of the indirect orbit at ranges in [0, r_p]: one (6, q) array per query."""
-    queries = [np.asarray(r, float) for r in r_queries]
-    outs = [np.empty((6, r.size)) for r in queries]
-    starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
-    y = orbit.y0
-    P = len(orbit.durations)
-    for k in range(P):
-        L = orbit.durations[k]
-        arc = integrate_arc(hs, y, orbit.thrust[k], L, dense=True)
-        for r, out in zip(queries, outs):
-            upper = (r <= starts[k + 1]) if k == P - 1 else (r < starts[k + 1])
-            mask = (r >= starts[k]) & upper
-            if np.any(mask):
-                out[:, mask] = arc.dense(np.clip(r[mask] - starts[k], 0.0, L))[:6]
-        y = arc.y
-    return outs
+    dense = dense if dense is not None else DenseOrbit(hs, orbit)
+    return [dense(r) for r in r_queries]
 
 
 def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
-                       J_indirect: float, samples: int = 2000) -> dict:
+                       J_indirect: float, samples: int = 2000, dense=None) -> dict:
     """Relative differences of J, period, switch ranges, states and costates.
 
     States: the collocation polynomials against the indirect orbit on a
@@ -56,7 +43,7 @@ def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
     sd = np.concatenate([[0.0], np.cumsum(sol.durations)])
     p = sol.grid.phase_index
     r_nodes_i = si[p] + (r_nodes_d - sd[p]) * orbit.durations[p] / sol.durations[p]
-    Y, Yn = indirect_at(hs, orbit, r, r_nodes_i)
+    Y, Yn = indirect_at(hs, orbit, r, r_nodes_i, dense=dense)
     Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r))
     state_rel = np.max(np.abs(Xd - Y[:N_X]), axis=1) / np.max(np.abs(Y[:N_X]), axis=1)
 

@@ -164,3 +164,36 @@ def split_variational(z: np.ndarray):
     y = z[:N_Y]
     Phi = z[N_Y:N_Y + N_Y * N_Y]
     return y, Phi
+
+
+class DenseOrbit:
+    """The orbit's DOP853 dense output, arc by arc, integrated once and reused.
+
+    Calling it with ranges r in [0, r_p] gives y(r), shape (6, len(r)); at a
+    switch the value of the arc that starts there is returned.
+    """
+
+    def __init__(self, hs: HamiltonianSystem, orbit):
+        self.starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
+        self.durations = np.asarray(orbit.durations, float)
+        self.arcs, self.costs, self.ends = [], [], []
+        y = orbit.y0
+        for k in range(len(self.durations)):
+            arc = integrate_arc(hs, y, orbit.thrust[k], self.durations[k], dense=True)
+            self.arcs.append(arc.dense)
+            self.costs.append(arc.cost)
+            y = arc.y
+            self.ends.append(y)
+        self.y_end = y
+
+    def __call__(self, r) -> np.ndarray:
+        r = np.atleast_1d(np.asarray(r, float))
+        out = np.empty((N_Y, r.size))
+        P = len(self.arcs)
+        for k in range(P):
+            upper = (r <= self.starts[k + 1]) if k == P - 1 else (r < self.starts[k + 1])
+            mask = (r >= self.starts[k]) & upper
+            if np.any(mask):
+                out[:, mask] = self.arcs[k](np.clip(r[mask] - self.starts[k], 0.0,
+                                                    self.durations[k]))[:N_Y]
+        return out

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from transcription.nlp import PeriodicCollocationNLP
+from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit
 from .store import orbit_to_solution
@@ -24,13 +25,13 @@ MESHES = ((5, 7), (10, 7))
 
 
 def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: int,
-                    fixed_period: bool = False) -> dict:
+                    fixed_period: bool = False, dense=None) -> dict:
     """Lowest eigenvalues of the reduced Hessian on one mesh, scaled by the grid size.
 
     With fixed_period the NLP also holds sum(durations) = r_p; its multiplier
     is (J - H)/r_p, from stationarity in the phase durations.
     """
-    sol = orbit_to_solution(hs, orbit, segments, degree)
+    sol = orbit_to_solution(hs, orbit, segments, degree, dense=dense)
     grid = sol.grid
     bounds = {"period": (sol.period, sol.period)} if fixed_period else {}
     nlp = PeriodicCollocationNLP(hs.model, grid, sol.thrust, bounds, build_solver=False)
@@ -56,13 +57,14 @@ def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: 
 
 
 def direct_second_variation(hs: HamiltonianSystem, orbit: Orbit, meshes=MESHES,
-                            fixed_period: bool = False) -> dict:
+                            fixed_period: bool = False, dense=None) -> dict:
     """The reduced-Hessian test on two meshes; negative only if both agree.
 
     Returns a dict with "negative" (a converged descent direction exists),
     "positive" (positive definite on both meshes) and the per-mesh figures.
     """
-    results = [reduced_hessian(hs, orbit, s, d, fixed_period) for s, d in meshes]
+    dense = dense if dense is not None else DenseOrbit(hs, orbit)
+    results = [reduced_hessian(hs, orbit, s, d, fixed_period, dense) for s, d in meshes]
     lows = [r["lowest_scaled"][0] for r in results]
     agree = abs(lows[0] - lows[1]) <= 0.2 * max(abs(lows[0]), abs(lows[1]))
     negative = all(v < 0 for v in lows) and agree

@@ -5,26 +5,20 @@ import numpy as np
 
 from transcription.mesh import OrbitGrid, PhaseMesh
 from transcription.solution import OrbitSolution
-from .flow import integrate_arc
+from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem, N_X
 from .shooting import Orbit
 
 
 def orbit_to_solution(hs: HamiltonianSystem, orbit: Orbit, segments: int = 8, degree: int = 10,
-                      stats: dict | None = None, config_text: str = "") -> OrbitSolution:
+                      stats: dict | None = None, config_text: str = "",
+                      dense: DenseOrbit | None = None) -> OrbitSolution:
     """Sample an orbit onto an LGR grid: states at the state points, C_L and costates
     at the collocation points (C_L from the costates, H_CL = 0)."""
     P = len(orbit.thrust)
     grid = OrbitGrid(tuple(PhaseMesh.uniform(segments, degree) for _ in range(P)))
-    r = grid.ranges(orbit.durations)
-    starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
-    Y = np.empty((6, grid.n))
-    y = orbit.y0
-    for k in range(P):
-        arc = integrate_arc(hs, y, orbit.thrust[k], orbit.durations[k], dense=True)
-        mask = grid.phase_index == k
-        Y[:, mask] = arc.dense(np.clip(r[mask] - starts[k], 0.0, orbit.durations[k]))[:6]
-        y = arc.y
+    dense = dense if dense is not None else DenseOrbit(hs, orbit)
+    Y = dense(grid.ranges(orbit.durations))
     U = np.asarray(hs.control.map(grid.n)(Y)).reshape(1, -1)
     return OrbitSolution(
         earth=hs.model.earth, parameters=hs.model.params.as_dict(),

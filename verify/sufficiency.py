@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .flow import integrate_arc
+from .flow import DenseOrbit, integrate_arc
 from .hamiltonian import HamiltonianSystem, N_X, N_Y
 from .monodromy import (flow_eigenvector_defect, monodromy_from_grid, spectrum,
                         symplectic_defect, transition_grid)
@@ -54,8 +54,11 @@ class OrbitCheck:
     arc: np.ndarray
 
 
-def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400) -> OrbitCheck:
-    """Integrate the orbit again on its own and test the switching law along it."""
+def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
+                dense: DenseOrbit | None = None) -> OrbitCheck:
+    """Integrate the orbit again on its own (state only, DOP853, not the shooting's
+    variational pass) and test closure, H and the switching law along it."""
+    dense = dense if dense is not None else DenseOrbit(hs, orbit)
     P = len(orbit.thrust)
     y = orbit.y0
     r0, Q = 0.0, 0.0
@@ -65,8 +68,8 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400)
     for k in range(P):
         L = orbit.durations[k]
         t = np.linspace(0.0, L, samples_per_arc)
-        arc = integrate_arc(hs, y, orbit.thrust[k], L, t_eval=t)
-        Y = arc.samples[:N_Y]
+        Y = dense.arcs[k](t)[:N_Y]
+        Y[:, -1] = dense.ends[k]
         m = Y.shape[1]
         HT = np.asarray(hs.H_T.map(m)(Y)).ravel()
         inner = HT[1:-1]
@@ -80,8 +83,8 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400)
         rs.append(r0 + t)
         ys.append(Y)
         arcs.append(np.full(t.size, k))
-        Q += arc.cost
-        y = arc.y
+        Q += dense.costs[k]
+        y = dense.ends[k]
         sw.append(abs(hs.switching(y)) * float(np.ptp(orbit.thrust)) if P > 1 else 0.0)
         r0 += L
     Hs = np.array(Hs)
@@ -143,6 +146,7 @@ class Verification:
     report: dict = field(default_factory=dict)
     riccati: list = field(default_factory=list)
     transition: tuple | None = None
+    dense: object = None          # the orbit's DenseOrbit, for reuse
 
 
 def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool = True,
@@ -155,7 +159,8 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
     """
     orbit = shot.orbit
     P = len(orbit.thrust)
-    check = check_orbit(hs, orbit)
+    dense = DenseOrbit(hs, orbit)
+    check = check_orbit(hs, orbit, dense=dense)
     r_grid, Phi_grid, arc_grid, Phi_end, y_starts = transition_grid(hs, orbit, grid_points_per_arc)
     mono = monodromy_from_grid(hs, orbit, Phi_grid, arc_grid, Phi_end, y_starts)
     spec = spectrum(mono.Phi)
@@ -242,8 +247,8 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
                              "with_bounded_P": riccati_pass},
     }
 
-    direct = direct_second_variation(hs, orbit, fixed_period=not free_period) if direct_check \
-        else None
+    direct = direct_second_variation(hs, orbit, fixed_period=not free_period, dense=dense) \
+        if direct_check else None
     necessary_failures = []
     if not check.sign_consistent:
         necessary_failures.append("the switching function changes sign inside an arc (Pontryagin)")
@@ -311,4 +316,4 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
         "reason": reason,
     }
     return Verification(bool(shot.success), shot.message, orbit, report, cands,
-                        (r_grid, Phi_grid, arc_grid, Phi_end))
+                        (r_grid, Phi_grid, arc_grid, Phi_end), dense)
