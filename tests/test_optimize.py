@@ -146,3 +146,27 @@ def test_costates_from_multipliers_satisfy_the_control_law(flat_run):
     scale = np.max(np.abs(np.array(model.legendre_clebsch.map(sol.grid.n)(sol.X, sol.U, sol.lam,
                                                                             T[None, :]))))
     assert np.max(np.abs(vals)) / scale < 1e-8
+
+
+def test_arcs_that_vanish_are_reported(tmp_path):
+    """Four configured arcs on an orbit that has two: the extra ones shrink to the floor
+    and the summary says so (an active bound, so not an extremal of the 4-arc problem)."""
+    import yaml
+    data = yaml.safe_load(open(FLAT_CONFIG))
+    data["phases"] = ["max", "min", "max", "min"]
+    data["mesh"] = {"segments": 4, "degree": 6}
+    data["solver"]["print_level"] = 0
+    res = solve(load_config_from(tmp_path, data))
+    s = res.summary
+    assert s["status"] == "optimal" and not s["degenerate_period"]
+    assert len(s["vanishing_arcs"]) == 2
+    assert "phase_duration lower" in s["active_bounds"]
+    assert any("shrank" in w for w in s["warnings"])
+    assert abs(s["J"] - 1.7570834) < 1e-5
+
+
+def load_config_from(tmp_path, data):
+    import yaml
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return load_config(str(path))

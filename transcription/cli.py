@@ -45,8 +45,8 @@ def format_summary(s: dict) -> str:
         arcs = " -> ".join(f"{a['thrust']} {a.get('duration', a['detected_duration']):.6g}"
                            for a in s["structure"])
         lines.append(f"structure (auto)    {arcs}  (switches from roots of H_T)")
-        for w in s.get("warnings", []):
-            lines.append(f"WARNING: {w}")
+    for w in s.get("warnings", []):
+        lines.append(f"WARNING: {w}")
     if s.get("mesh_history"):
         h = s["mesh_history"]
         errors = " -> ".join(f"{p['max_error']:.1e}" for p in h)

@@ -194,6 +194,14 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
         X=result.X, U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
         config_text=cfg.text)
     summary = make_summary(model, sol, result, cfg)
+    if summary["vanishing_arcs"]:
+        summary.setdefault("warnings", []).append(
+            f"arcs {summary['vanishing_arcs']} shrank to the minimum phase duration: the orbit has "
+            "fewer arcs than configured (try phases: auto, or drop them)")
+    if cfg.earth == "spherical" and not summary["period_fixed"]:
+        summary.setdefault("warnings", []).append(
+            "free period over a spherical Earth: the infimum is at orbital speed (J -> 0); fix the "
+            "period or bound the Mach number (see configs/spherical_direct.yaml)")
     # The along-orbit values of the summary go into the stored file as well.
     H, H_T, H_uu = hamiltonian_values(model, sol)
     sol.along = {"H": H, "H_T": H_T, "H_CL_CL": H_uu, "lambda_M": sol.lam[1].copy()}
@@ -266,9 +274,11 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
     # The period collapsing onto its lower limit is chattering, not an orbit.
     period_hi = cfg.bounds.get("period", (None, None))[1]
     period_fixed = period_lo is not None and period_lo == period_hi
-    degenerate = bool(np.any(sol.durations <= lower * (1 + 1e-6))
+    at_floor = sol.durations <= lower * (1 + 1e-6)
+    degenerate = bool(np.all(at_floor)
                       or (period_lo is not None and not period_fixed
                           and sol.period <= period_lo * (1 + 1e-6)))
+    vanishing = [int(k) for k in np.nonzero(at_floor)[0]] if not degenerate else []
     return {
         "status": sol.status,
         "message": result.message,
@@ -294,6 +304,7 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
                           if not (period_fixed and b.startswith("period"))],
         "period_fixed": bool(period_fixed),
         "degenerate_period": degenerate,
+        "vanishing_arcs": vanishing,
         "iterations": sol.stats["iterations"],
         "solve_seconds": sol.stats["solve_seconds"],
         "build_seconds": sol.stats["build_seconds"],
