@@ -170,3 +170,34 @@ def load_config_from(tmp_path, data):
     path = tmp_path / "cfg.yaml"
     path.write_text(yaml.safe_dump(data))
     return load_config(str(path))
+
+
+def test_flat_model_scaling_symmetry(flat_run, tmp_path):
+    """Over a flat Earth, x -> (beta h, beta r, V sqrt(beta/g)) maps orbits onto orbits:
+    J is unchanged by beta, the period scales like 1/beta and the peak Mach like
+    beta^(-1/2); rho0 only shifts the altitude; J scales like 1/a, the saving not."""
+    import yaml
+    base = flat_run[0].summary
+    data = yaml.safe_load(open(FLAT_CONFIG))
+    data["solver"]["print_level"] = 0
+    factor = 0.8
+    beta0 = 4.8100264e-5
+
+    def run(params, **bounds):
+        d = yaml.safe_load(yaml.safe_dump(data))
+        d["problem"]["parameters"] = params
+        d["guess"]["period"] = d["guess"]["period"] * bounds.pop("period_factor", 1.0)
+        d["guess"]["mach"] = d["guess"]["mach"] * bounds.pop("mach_factor", 1.0)
+        return solve(load_config_from(tmp_path, d)).summary
+
+    s = run({"beta": factor * beta0}, period_factor=1 / factor, mach_factor=factor**-0.5)
+    assert s["status"] == "optimal" and s["active_bounds"] == []
+    assert abs(s["J"] - base["J"]) / base["J"] < 1e-12
+    assert s["period"] == pytest.approx(base["period"] / factor, rel=1e-8)
+    assert s["peak_altitude_mach"] == pytest.approx(base["peak_altitude_mach"] / factor**0.5, rel=1e-8)
+    s = run({"rho0": 3.0e-3})
+    assert abs(s["J"] - base["J"]) / base["J"] < 1e-12
+    s = run({"a": 900.0}, mach_factor=967.705 / 900.0)
+    assert s["J"] == pytest.approx(base["J"] * 967.705 / 900.0, rel=1e-10)
+    assert s["saving_percent"] == pytest.approx(base["saving_percent"], rel=1e-9)
+
