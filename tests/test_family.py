@@ -60,7 +60,8 @@ def test_flat_crossings_include_the_direct_optimum(flat_family, flat_run):
     near_cusp = others[0]
     # Measured: M = 2.5259, not_minimizing (descent direction of the direct second variation;
     # its non-unity eigenvalues include a pair on the unit circle).
-    assert 2.45 < near_cusp["peak_altitude_mach"] < 2.6
+    assert near_cusp["peak_altitude_mach"] == pytest.approx(2.525899, abs=1e-5)
+    assert near_cusp["J"] == pytest.approx(1.757961261211, rel=1e-9)
     assert near_cusp["verdict"] == "not_minimizing"
     assert any(abs(abs(complex(*z)) - 1) < 1e-6 and abs(complex(*z) - 1) > 1e-3
                for z in near_cusp["eigenvalues"])
@@ -82,6 +83,11 @@ def test_spherical_family_crossings_and_verdicts(spherical_family):
     high = [c for c in cross if 3.7 < c["peak_altitude_mach"] < 3.85]
     assert len(low) == 1 and len(high) == 1, [c["peak_altitude_mach"] for c in cross]
     low, high = low[0], high[0]
+    # Pinned to this code's verified values (the paper's are 2.58 and 3.77).
+    assert low["peak_altitude_mach"] == pytest.approx(2.576748, abs=1e-5)
+    assert high["peak_altitude_mach"] == pytest.approx(3.799132, abs=1e-5)
+    assert low["J"] == pytest.approx(1.746049490916, rel=1e-9)
+    assert high["J"] == pytest.approx(1.748743407303, rel=1e-9)
     # M ~ 3.8: two non-unity eigenvalues on the unit circle.
     on_circle = [z for z in high["eigenvalues"]
                  if abs(abs(complex(*z)) - 1) < 1e-6 and abs(complex(*z) - 1) > 1e-3]
@@ -93,7 +99,7 @@ def test_spherical_family_crossings_and_verdicts(spherical_family):
     assert low["verdict"] == "not_minimizing" and high["verdict"] == "not_minimizing"
     # Saving against steady cruise at the same minimum specific energy: paper 4.5 %,
     # measured 4.16 %.
-    assert 4.0 < low["saving_percent"] < 4.4
+    assert low["saving_percent"] == pytest.approx(4.1615, abs=1e-3)
 
 
 def test_family_files_and_crossing_solutions_verify(flat_family, capsys):
