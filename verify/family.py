@@ -298,6 +298,7 @@ def family_arrays(run: dict) -> dict:
         "H": np.array([m.H for m in ms]), "J": np.array([m.J for m in ms]),
         "period": np.array([m.period for m in ms]),
         "arc_lengths": np.array([m.durations for m in ms]),
+        "switch_ranges": np.array([m.switch_ranges for m in ms]),
         "y0": np.array([m.y0 for m in ms]),
         "peak_altitude_mach": np.array([m.peak_altitude_mach for m in ms]),
         "min_energy_bar": np.array([m.min_energy_bar for m in ms]),
@@ -321,12 +322,14 @@ def family_csv(run: dict) -> str:
     w = csv.writer(buf)
     P = len(run["members"][0].durations)
     w.writerow(["index", "s", "H", "J", "H_minus_J", "period"] + [f"arc{k}" for k in range(P)]
+               + [f"switch{k}" for k in range(P - 1)]
                + ["peak_altitude_mach", "min_energy_bar", "closure", "H_variation",
                   "newton_iterations"] + [f"eig{k}_{p}" for k in range(6) for p in ("re", "im")]
                + ["member_tests"])
     for m in run["members"]:
         w.writerow([m.index, f"{m.s:.10g}", f"{m.H:.15g}", f"{m.J:.15g}", f"{m.H - m.J:.6e}",
                     f"{m.period:.15g}"] + [f"{d:.15g}" for d in m.durations]
+                   + [f"{v:.15g}" for v in m.switch_ranges]
                    + [f"{m.peak_altitude_mach:.10g}", f"{m.min_energy_bar:.10g}", f"{m.closure:.3e}",
                       f"{m.H_variation:.3e}", m.newton_iterations]
                    + [f"{v:.12g}" for z in m.eigenvalues for v in (z.real, z.imag)]
