@@ -46,6 +46,7 @@ class Member:
     newton_iterations: int
     step: float
     verdict: str | None = None
+    switching_note: str = ""
 
     @property
     def switch_ranges(self) -> np.ndarray:
@@ -131,6 +132,7 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
     e_min = np.inf
     Hs = []
     ok = True
+    violation = ""
     for k in range(P):
         Y = sample_arc(hs, y, thrust[k], durations[k], samples_per_arc)
         t = np.linspace(0.0, durations[k], samples_per_arc)
@@ -139,7 +141,12 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
         Hs += list(np.asarray(hs.H.map(m)(Y, thrust[k])).ravel())
         if P > 1:
             HT = np.asarray(hs.H_T.map(m)(Y)).ravel()[1:-1]
-            ok &= bool(np.all(HT <= 0) if thrust[k] == T_hi else np.all(HT >= 0))
+            wrong = HT > 0 if thrust[k] == T_hi else HT < 0
+            if np.any(wrong):
+                ok = False
+                i = int(np.argmax(np.abs(np.where(wrong, HT, 0.0))))
+                violation = (f"H_T = {HT[i]:+.2e} inside arc {k}, at {(i + 1) / (m - 1):.3f} "
+                             f"of its length")
         j = int(np.argmax(Y[0]))
         if Y[0, j] > best[0]:
             best = (Y[0, j], (Y, t, j))
@@ -155,16 +162,16 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
     M_peak = float(np.polyval(np.polyfit(t[sl] - t[j], Y[1, sl], 4), r_peak - t[j]))
     Hs = np.array(Hs)
     return M_peak, e_min, float(np.ptp(Hs) / max(abs(np.mean(Hs)), 1e-300)), ok, float(
-        np.max(np.abs(y - y0)))
+        np.max(np.abs(y - y0))), violation
 
 
 def _member(hs, v, thrust, prop, J, index, s, its, step) -> Member:
     P = len(thrust)
     y0, durations, H = v[:N_Y], v[N_Y:N_Y + P], v[-1]
-    M_peak, e_min, H_var, ok, closure = orbit_samples(hs, y0, durations, thrust)
+    M_peak, e_min, H_var, ok, closure, violation = orbit_samples(hs, y0, durations, thrust)
     ev = np.linalg.eigvals(monodromy_from_prop(hs, thrust, prop))
     return Member(index, s, float(H), float(J), float(durations.sum()), durations.copy(), y0.copy(),
-                  M_peak, e_min, ev, closure, H_var, ok, its, step)
+                  M_peak, e_min, ev, closure, H_var, ok, its, step, switching_note=violation)
 
 
 def correct(hs, v_pred, t, thrust, settings: ContinuationSettings):
@@ -299,9 +306,11 @@ def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationS
             result.events.append(Event("H_equals_J", m.index, m.peak_altitude_mach, m.H,
                                        "H - J changes sign"))
         if not m.switching_ok:
+            where = m.switching_note
             result.events.append(Event("switch_structure", m.index, m.peak_altitude_mach, m.H,
-                                       "the switching function touches zero inside an arc"))
-            result.stop_reason = f"switch structure changes at member {m.index}"
+                                       f"the switching function touches zero inside an arc ({where})"))
+            result.stop_reason = (f"switch structure changes at member {m.index} "
+                                  f"(M {m.peak_altitude_mach:.4f}): {where}")
             break
         if not (settings.mach_range[0] <= m.peak_altitude_mach <= settings.mach_range[1]):
             result.stop_reason = f"peak-altitude Mach {m.peak_altitude_mach:.4g} left the range"
