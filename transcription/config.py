@@ -20,7 +20,7 @@ from .refine import RefinementSettings
 THRUST_LEVELS = ("max", "min")
 
 
-class _Loader(yaml.SafeLoader):
+class YamlLoader(yaml.SafeLoader):
     """SafeLoader that also reads 5e4 and 1e-12 as floats (YAML 1.2 style).
 
     PyYAML follows YAML 1.1, where a float needs a dot ("5.0e4"); a config
@@ -28,7 +28,7 @@ class _Loader(yaml.SafeLoader):
     """
 
 
-_Loader.add_implicit_resolver(
+YamlLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                   |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
@@ -115,7 +115,7 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _check_mapping(src, key, value, allowed):
+def check_mapping(src, key, value, allowed):
     if value is None:
         return {}
     if not isinstance(value, dict):
@@ -127,7 +127,7 @@ def _check_mapping(src, key, value, allowed):
     return value
 
 
-def _number(src, key, value, *, positive=False, nonneg=False, integer=False):
+def check_number(src, key, value, *, positive=False, nonneg=False, integer=False):
     if integer:
         ok = isinstance(value, int) and not isinstance(value, bool)
         what = "an integer"
@@ -145,7 +145,7 @@ def _number(src, key, value, *, positive=False, nonneg=False, integer=False):
     return int(value) if integer else float(value)
 
 
-def _pair(src, key, value):
+def check_pair(src, key, value):
     if (not isinstance(value, (list, tuple)) or len(value) != 2
             or not all(_is_number(v) for v in value)):
         raise ConfigError(src, key, "a [lower, upper] pair of numbers", value)
@@ -159,39 +159,39 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
     src = source
     if not isinstance(data, dict):
         raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
-    _check_mapping(src, "", data, _TOP_KEYS)
+    check_mapping(src, "", data, _TOP_KEYS)
 
     name = data.get("name", os.path.splitext(os.path.basename(source))[0])
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(src, "name", "a non-empty string without '/'", name)
 
-    problem = _check_mapping(src, "problem", data.get("problem"), {"earth", "parameters"})
+    problem = check_mapping(src, "problem", data.get("problem"), {"earth", "parameters"})
     earth = problem.get("earth", "flat")
     if earth not in EARTH_MODELS:
         raise ConfigError(src, "problem.earth", f"one of {list(EARTH_MODELS)}", earth)
-    overrides = _check_mapping(src, "problem.parameters", problem.get("parameters"),
+    overrides = check_mapping(src, "problem.parameters", problem.get("parameters"),
                                set(VehicleParameters.names()))
     values = {}
     for k, v in overrides.items():
         nonneg = k == "T_min"
-        values[k] = _number(src, f"problem.parameters.{k}", v, positive=not nonneg, nonneg=nonneg)
+        values[k] = check_number(src, f"problem.parameters.{k}", v, positive=not nonneg, nonneg=nonneg)
     try:
         parameters = VehicleParameters(**values)
     except ValueError as exc:
         raise ConfigError(src, "problem.parameters", "consistent physical parameters",
                           str(exc), show_got=True) from None
 
-    mesh = _check_mapping(src, "mesh", data.get("mesh"),
+    mesh = check_mapping(src, "mesh", data.get("mesh"),
                           {"segments", "degree", "tolerance", "min_degree", "max_degree", "max_passes"})
-    seg_default = _number(src, "mesh.segments", mesh.get("segments", 8), positive=True, integer=True)
-    deg_default = _number(src, "mesh.degree", mesh.get("degree", 8), positive=True, integer=True)
+    seg_default = check_number(src, "mesh.segments", mesh.get("segments", 8), positive=True, integer=True)
+    deg_default = check_number(src, "mesh.degree", mesh.get("degree", 8), positive=True, integer=True)
     refinement = None
     if "tolerance" in mesh:
         refinement = RefinementSettings(
-            tolerance=_number(src, "mesh.tolerance", mesh["tolerance"], positive=True))
+            tolerance=check_number(src, "mesh.tolerance", mesh["tolerance"], positive=True))
         for k in ("min_degree", "max_degree", "max_passes"):
             if k in mesh:
-                setattr(refinement, k, _number(src, f"mesh.{k}", mesh[k], positive=True, integer=True))
+                setattr(refinement, k, check_number(src, f"mesh.{k}", mesh[k], positive=True, integer=True))
         if refinement.min_degree > refinement.max_degree:
             raise ConfigError(src, "mesh.min_degree", f"at most mesh.max_degree = {refinement.max_degree}",
                               refinement.min_degree)
@@ -207,16 +207,16 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
     raw_phases = data["phases"]
     auto = raw_phases == "auto"
     sc = StructureConfig()
-    raw_structure = _check_mapping(src, "structure", data.get("structure"),
+    raw_structure = check_mapping(src, "structure", data.get("structure"),
                                    {"segments", "degree", "min_arc_fraction"})
     if raw_structure and not auto:
         raise ConfigError(src, "structure", "phases: auto (structure detection settings)",
                           show_got=False)
     for k in ("segments", "degree"):
         if k in raw_structure:
-            setattr(sc, k, _number(src, f"structure.{k}", raw_structure[k], positive=True, integer=True))
+            setattr(sc, k, check_number(src, f"structure.{k}", raw_structure[k], positive=True, integer=True))
     if "min_arc_fraction" in raw_structure:
-        sc.min_arc_fraction = _number(src, "structure.min_arc_fraction",
+        sc.min_arc_fraction = check_number(src, "structure.min_arc_fraction",
                                       raw_structure["min_arc_fraction"], nonneg=True)
     if auto:
         raw_phases = ["max"]     # placeholder; the arcs are found at run time
@@ -228,14 +228,14 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
         key = f"phases[{i}]"
         if isinstance(item, str):
             item = {"thrust": item}
-        item = _check_mapping(src, key, item, {"thrust", "segments", "degree"})
+        item = check_mapping(src, key, item, {"thrust", "segments", "degree"})
         thrust = item.get("thrust")
         if thrust not in THRUST_LEVELS:
             raise ConfigError(src, f"{key}.thrust", f"a thrust level, one of {list(THRUST_LEVELS)}",
                               thrust)
-        segs = _number(src, f"{key}.segments", item.get("segments", seg_default), positive=True,
+        segs = check_number(src, f"{key}.segments", item.get("segments", seg_default), positive=True,
                        integer=True)
-        deg = _number(src, f"{key}.degree", item.get("degree", deg_default), positive=True,
+        deg = check_number(src, f"{key}.degree", item.get("degree", deg_default), positive=True,
                       integer=True)
         phases.append(PhaseConfig(thrust, segs, deg))
     for i in range(len(phases)):
@@ -245,23 +245,23 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
                               "the same level are one arc)", phases[(i + 1) % len(phases)].thrust)
 
     allowed_bounds = set(DEFAULT_BOUNDS) | {"period"}
-    raw_bounds = _check_mapping(src, "bounds", data.get("bounds"), allowed_bounds)
-    bounds = {k: _pair(src, f"bounds.{k}", v) for k, v in raw_bounds.items()}
+    raw_bounds = check_mapping(src, "bounds", data.get("bounds"), allowed_bounds)
+    bounds = {k: check_pair(src, f"bounds.{k}", v) for k, v in raw_bounds.items()}
     if "phase_duration" in bounds and bounds["phase_duration"][0] <= 0:
         raise ConfigError(src, "bounds.phase_duration", "a positive lower bound",
                           list(bounds["phase_duration"]))
 
-    g = _check_mapping(src, "guess", data.get("guess"), _GUESS_KEYS)
+    g = check_mapping(src, "guess", data.get("guess"), _GUESS_KEYS)
     guess = GuessConfig()
     for k in ("mach", "period"):
         if k in g:
-            setattr(guess, k, _number(src, f"guess.{k}", g[k], positive=True))
+            setattr(guess, k, check_number(src, f"guess.{k}", g[k], positive=True))
     if "amplitude" in g:
-        guess.amplitude = _number(src, "guess.amplitude", g["amplitude"], nonneg=True)
+        guess.amplitude = check_number(src, "guess.amplitude", g["amplitude"], nonneg=True)
     if "phase" in g:
-        guess.phase = _number(src, "guess.phase", g["phase"])
+        guess.phase = check_number(src, "guess.phase", g["phase"])
     if "thrust_fraction" in g:
-        tf = _number(src, "guess.thrust_fraction", g["thrust_fraction"], positive=True)
+        tf = check_number(src, "guess.thrust_fraction", g["thrust_fraction"], positive=True)
         if not tf < 1:
             raise ConfigError(src, "guess.thrust_fraction", "a number in (0, 1)", tf)
         guess.thrust_fraction = tf
@@ -275,7 +275,7 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
         # Relative to the working directory, like the --out of the run that wrote it.
         guess.source = g["from"]
 
-    s = _check_mapping(src, "solver", data.get("solver"), set(_SOLVER_KEYS))
+    s = check_mapping(src, "solver", data.get("solver"), set(_SOLVER_KEYS))
     solver = {}
     for k, v in s.items():
         typ = _SOLVER_KEYS[k]
@@ -284,10 +284,10 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
                 raise ConfigError(src, f"solver.{k}", "a string", v)
             solver[k] = v
         else:
-            solver[k] = _number(src, f"solver.{k}", v, integer=typ is int,
+            solver[k] = check_number(src, f"solver.{k}", v, integer=typ is int,
                                 positive=k != "print_level", nonneg=k == "print_level")
 
-    out = _check_mapping(src, "output", data.get("output"), {"plots"})
+    out = check_mapping(src, "output", data.get("output"), {"plots"})
     plots = out.get("plots", True)
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
@@ -312,7 +312,7 @@ def load_config(path: str) -> RunConfig:
         raise ConfigError(path, "<file>", "a readable UTF-8 YAML file",
                           type(exc).__name__, show_got=True) from None
     try:
-        data = yaml.load(text, Loader=_Loader)
+        data = yaml.load(text, Loader=YamlLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""

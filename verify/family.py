@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from transcription.config import ConfigError, _Loader, _check_mapping, _number, _pair
+from transcription.config import ConfigError, YamlLoader, check_mapping, check_number, check_pair
 from transcription.solution import SolutionFileError, load_solution, save_solution, write_atomic
 from .continuation import ContinuationSettings, Member, continue_family, orbit_samples
 from .hamiltonian import HamiltonianSystem, N_Y
@@ -51,12 +51,12 @@ def load_family_config(path: str) -> FamilyConfig:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(src, "<file>", "a readable UTF-8 YAML file", type(exc).__name__) from None
     try:
-        data = yaml.load(text, Loader=_Loader)
+        data = yaml.load(text, Loader=YamlLoader)
     except yaml.YAMLError:
         raise ConfigError(src, "<file>", "valid YAML", show_got=False) from None
     if not isinstance(data, dict):
         raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
-    _check_mapping(src, "", data, {"name", "start", "continuation", "limits", "tests", "crossings",
+    check_mapping(src, "", data, {"name", "start", "continuation", "limits", "tests", "crossings",
                                    "output", "integrator"})
     integrator = data.get("integrator", "dop853")
     if integrator not in ("dop853", "cvodes"):
@@ -64,19 +64,19 @@ def load_family_config(path: str) -> FamilyConfig:
     name = data.get("name", os.path.splitext(os.path.basename(path))[0])
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(src, "name", "a non-empty string without '/'", name)
-    start = _check_mapping(src, "start", data.get("start"), {"solution", "config", "H", "fix"})
+    start = check_mapping(src, "start", data.get("start"), {"solution", "config", "H", "fix"})
     if ("solution" in start) == ("config" in start):
         raise ConfigError(src, "start", "exactly one of start.solution or start.config", start)
     for k in ("solution", "config"):
         if k in start and (not isinstance(start[k], str) or not start[k]):
             raise ConfigError(src, f"start.{k}", "a path", start[k])
-    start_H = _number(src, "start.H", start["H"]) if start.get("H") is not None else None
+    start_H = check_number(src, "start.H", start["H"]) if start.get("H") is not None else None
     fix = start.get("fix", "H" if start_H is not None else "H_equals_J")
     if fix not in ("H_equals_J", "H", "period"):
         raise ConfigError(src, "start.fix", "H_equals_J, H or period (what closes the start orbit)", fix)
     if fix == "H" and start_H is None:
         raise ConfigError(src, "start.H", "a number when start.fix is H", show_got=False)
-    c = _check_mapping(src, "continuation", data.get("continuation"),
+    c = check_mapping(src, "continuation", data.get("continuation"),
                        {"direction", "step", "min_step", "max_step", "members"})
     direction = c.get("direction", "both")
     if direction not in DIRECTIONS:
@@ -84,24 +84,24 @@ def load_family_config(path: str) -> FamilyConfig:
     st = ContinuationSettings()
     for k, attr in (("step", "step"), ("min_step", "min_step"), ("max_step", "max_step")):
         if k in c:
-            setattr(st, attr, _number(src, f"continuation.{k}", c[k], positive=True))
+            setattr(st, attr, check_number(src, f"continuation.{k}", c[k], positive=True))
     if "members" in c:
-        st.max_members = _number(src, "continuation.members", c["members"], positive=True,
+        st.max_members = check_number(src, "continuation.members", c["members"], positive=True,
                                  integer=True)
     if not st.min_step <= st.step <= st.max_step:
         raise ConfigError(src, "continuation.step", "min_step <= step <= max_step", st.step)
-    lim = _check_mapping(src, "limits", data.get("limits"), {"mach", "H"})
+    lim = check_mapping(src, "limits", data.get("limits"), {"mach", "H"})
     if "mach" in lim:
-        st.mach_range = _pair(src, "limits.mach", lim["mach"])
+        st.mach_range = check_pair(src, "limits.mach", lim["mach"])
     if "H" in lim:
-        st.H_range = _pair(src, "limits.H", lim["H"])
+        st.H_range = check_pair(src, "limits.H", lim["H"])
     tests = data.get("tests", "eigenvalues")
     if tests not in ("eigenvalues", "full"):
         raise ConfigError(src, "tests", "eigenvalues or full", tests)
     crossings = data.get("crossings", True)
     if not isinstance(crossings, bool):
         raise ConfigError(src, "crossings", "true or false", crossings)
-    out = _check_mapping(src, "output", data.get("output"), {"plots"})
+    out = check_mapping(src, "output", data.get("output"), {"plots"})
     plots = out.get("plots", True)
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
