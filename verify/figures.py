@@ -14,10 +14,22 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path):
+def _finish(plt, fig, ax, xlabel, ylabel, title, path) -> str:
+    """Label, grid, legend and an atomic save; returns the path."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
     tmp = path + ".tmp.png"
     fig.savefig(tmp, dpi=120)
     os.replace(tmp, path)
+    plt.close(fig)
+    return path
+
+
+MACH_LABEL = "Mach number at peak altitude (γ = 0)"
 
 
 def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
@@ -43,16 +55,8 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
         ax.plot([c["peak_altitude_mach"]], [c["J"]], "ko", ms=6)
         ax.annotate(f"M={c['peak_altitude_mach']:.2f}\n{c['verdict']}", (c["peak_altitude_mach"], c["J"]),
                     textcoords="offset points", xytext=(6, -24), fontsize=7)
-    ax.set_xlabel("Mach number at peak altitude (γ = 0)")
-    ax.set_ylabel("J, H (lb/ft)")
-    ax.set_title(label, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
     name = "fig1_family.png" if earth == "flat" else "fig7_family.png"
-    _save(fig, os.path.join(out_dir, name))
-    plt.close(fig)
-    paths.append(os.path.join(out_dir, name))
+    paths.append(_finish(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)", label, os.path.join(out_dir, name)))
     if earth == "flat" and cross:
         # Fig. 2: the crossing of least J in detail.
         c = min(cross, key=lambda c: c["J"])
@@ -65,15 +69,9 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
         ax.plot(M[sel], J[sel], "o-", ms=3, color="tab:blue", label="J")
         ax.plot(M[sel], H[sel], "s--", ms=3, color="tab:red", label="H")
         ax.plot([Mc], [c["J"]], "ko", ms=7, label=f"H = J at M = {Mc:.3f}")
-        ax.set_xlabel("Mach number at peak altitude (γ = 0)")
-        ax.set_ylabel("J, H (lb/ft)")
-        ax.set_title("Fig. 2  Periodic family, flat Earth: the H = J crossing", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        _save(fig, os.path.join(out_dir, "fig2_crossing.png"))
-        plt.close(fig)
-        paths.append(os.path.join(out_dir, "fig2_crossing.png"))
+        paths.append(_finish(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)",
+                             "Fig. 2  Periodic family, flat Earth: the H = J crossing",
+                             os.path.join(out_dir, "fig2_crossing.png")))
     if earth == "spherical":
         F = json.loads(str(d["parameters_json"]))["F"]
         E = d["min_energy_bar"] * F
@@ -86,13 +84,7 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
             ax.annotate(f"M={c['peak_altitude_mach']:.2f}, {c['saving_percent']:.1f} %",
                         (c["min_specific_energy_bar"] * F, c["J"]), textcoords="offset points",
                         xytext=(6, 6), fontsize=7)
-        ax.set_xlabel("minimum specific energy on the orbit (ft)")
-        ax.set_ylabel("J (lb/ft)")
-        ax.set_title("Fig. 8  Periodic vs steady-state, spherical Earth", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        _save(fig, os.path.join(out_dir, "fig8_periodic_vs_steady.png"))
-        plt.close(fig)
-        paths.append(os.path.join(out_dir, "fig8_periodic_vs_steady.png"))
+        paths.append(_finish(plt, fig, ax, "minimum specific energy on the orbit (ft)", "J (lb/ft)",
+                             "Fig. 8  Periodic vs steady-state, spherical Earth",
+                             os.path.join(out_dir, "fig8_periodic_vs_steady.png")))
     return paths
