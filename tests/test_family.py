@@ -147,3 +147,27 @@ def test_family_figures_are_drawn_from_the_stored_files(flat_family, spherical_f
         paths = family_figures(str(out / "family.npz"), str(out / "summary.json"), str(d))
         assert {os.path.basename(p) for p in paths} == expected
         assert all(os.path.getsize(p) > 10000 for p in paths)
+
+
+def test_two_period_family_branches_off_at_period_doubling(flat_family, tmp_path):
+    """Where a pair of eigenvalues passes through -1 the doubled orbit's Jacobian has a
+    two-dimensional null space; the new branch is asymmetric and costs more than the
+    single-period orbits (the paper: 'inferior to the present single-period family')."""
+    _, run, summary, out = flat_family
+    assert any("period doubling" in e["detail"] for e in summary["unit_circle_events"])
+    logs = []
+    cfg = family_config(tmp_path, "p2", start={"period_doubling": str(out / "family.npz"),
+                                               "epsilon": 0.01},
+                        continuation={"step": 0.05, "members": 6}, integrator="cvodes")
+    p2 = run_family(cfg, log=logs.append)
+    mu = [l for l in logs if l.startswith("period doubling")][0]
+    assert "eigenvalue -0.99999" in mu
+    ms = p2["members"]
+    assert all(len(m.durations) == 4 for m in ms)
+    from verify.bifurcation import asymmetry
+    assert all(asymmetry(m.durations) > 1e-3 for m in ms)
+    assert max(m.closure for m in ms) <= 1e-11
+    # More expensive than the lower (optimal) single-period branch at the same Mach.
+    lower = [m for m in run["members"] if m.H < m.J]
+    J_lower = max(m.J for m in lower)
+    assert all(m.J > J_lower for m in ms)

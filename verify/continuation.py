@@ -47,6 +47,7 @@ class Member:
     step: float
     verdict: str | None = None
     switching_note: str = ""
+    branch: int = 0
 
     @property
     def switch_ranges(self) -> np.ndarray:
@@ -245,8 +246,13 @@ def describe_transition(before: tuple, after: tuple) -> str:
 
 
 def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationSettings,
-                    progress=None) -> FamilyResult:
-    """Trace the family through `start` (a converged orbit, any H)."""
+                    progress=None, initial_direction: np.ndarray | None = None) -> FamilyResult:
+    """Trace the family through `start` (a converged orbit, any H).
+
+    initial_direction, if given, is the first step's direction in (w, H)
+    (e.g. the new branch's tangent after a branch switch); otherwise the
+    Jacobian's null vector, oriented by settings.direction.
+    """
     thrust = np.asarray(start.thrust, float)
     P = len(thrust)
     v = np.concatenate([start.y0, start.durations, [start.H]])
@@ -260,8 +266,11 @@ def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationS
     ty, gy = _perp(t[:N_Y]), _perp(yH)
     cosine = float(abs(ty @ gy) / (np.linalg.norm(ty) * np.linalg.norm(gy)))
     members = [_member(hs, v, thrust, prop, J, 0, 0.0, 0, 0.0)]
+    if initial_direction is not None:
+        t = np.asarray(initial_direction, float) / np.linalg.norm(initial_direction)
     # Orient the first step by the sign of d(peak Mach)/ds, probed with a small step.
-    probe, *_ = correct(hs, v + 1e-3 * t, t, thrust, settings)
+    probe, *_ = correct(hs, v + 1e-3 * t, t, thrust, settings) if initial_direction is None \
+        else (None,)
     if probe is not None:
         M_probe = orbit_samples(hs, probe[:N_Y], probe[N_Y:N_Y + P], thrust)[0]
         if np.sign(M_probe - members[0].peak_altitude_mach) != np.sign(settings.direction):

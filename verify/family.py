@@ -14,7 +14,8 @@ import yaml
 
 from transcription.config import ConfigError, YamlLoader, check_mapping, check_number, check_pair
 from transcription.solution import SolutionFileError, load_solution, save_solution, write_atomic
-from .continuation import ContinuationSettings, Member, continue_family, orbit_samples
+from .continuation import (ContinuationSettings, Member, _fixed_H_system, continue_family,
+                           orbit_samples)
 from .hamiltonian import HamiltonianSystem, N_Y
 from .shooting import Orbit, shoot
 from .store import orbit_to_solution
@@ -40,6 +41,9 @@ class FamilyConfig:
     text: str = ""
     start_fix: str = "H_equals_J"
     integrator: str = "dop853"
+    period_doubling: str | None = None     # a family.npz to branch from
+    pd_event: int = 0
+    pd_epsilon: float = 0.01
 
 
 def load_family_config(path: str) -> FamilyConfig:
@@ -64,10 +68,14 @@ def load_family_config(path: str) -> FamilyConfig:
     name = data.get("name", os.path.splitext(os.path.basename(path))[0])
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(src, "name", "a non-empty string without '/'", name)
-    start = check_mapping(src, "start", data.get("start"), {"solution", "config", "H", "fix"})
-    if ("solution" in start) == ("config" in start):
-        raise ConfigError(src, "start", "exactly one of start.solution or start.config", start)
-    for k in ("solution", "config"):
+    start = check_mapping(src, "start", data.get("start"),
+                          {"solution", "config", "H", "fix", "period_doubling", "event", "epsilon"})
+    if sum(k in start for k in ("solution", "config", "period_doubling")) != 1:
+        raise ConfigError(src, "start", "exactly one of start.solution, start.config or "
+                          "start.period_doubling", start)
+    pd_event = check_number(src, "start.event", start.get("event", 0), nonneg=True, integer=True)
+    pd_eps = check_number(src, "start.epsilon", start.get("epsilon", 0.01), positive=True)
+    for k in ("solution", "config", "period_doubling"):
         if k in start and (not isinstance(start[k], str) or not start[k]):
             raise ConfigError(src, f"start.{k}", "a path", start[k])
     start_H = check_number(src, "start.H", start["H"]) if start.get("H") is not None else None
@@ -106,7 +114,46 @@ def load_family_config(path: str) -> FamilyConfig:
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
     return FamilyConfig(name, path, start.get("solution"), start.get("config"), start_H,
-                        DIRECTIONS[direction], st, tests, crossings, plots, text, fix, integrator)
+                        DIRECTIONS[direction], st, tests, crossings, plots, text, fix, integrator,
+                        start.get("period_doubling"), pd_event, pd_eps)
+
+
+def period_doubling_start(cfg: FamilyConfig, log=print):
+    """The first two-period orbit next to a period-doubling point of a stored family."""
+    from problems import CruiseModel, VehicleParameters
+    from .bifurcation import locate_period_doubling, switch_to_two_period
+    path = cfg.period_doubling
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            fam = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ConfigError(cfg.path, "start.period_doubling", "a readable family.npz",
+                          f"{path}: {type(exc).__name__}") from None
+    if str(fam.get("format", "")) != FAMILY_FORMAT:
+        raise ConfigError(cfg.path, "start.period_doubling", "a family.npz written by family", path)
+    events = [e for e in json.loads(str(fam["events_json"]))
+              if e["kind"] == "unit_circle" and "period doubling" in e["detail"]]
+    if cfg.pd_event >= len(events):
+        raise ConfigError(cfg.path, "start.event", f"an index below {len(events)} (the family's "
+                          "period-doubling points)", cfg.pd_event)
+    e = events[cfg.pd_event]
+    key = list(zip(fam["branch"].tolist(), fam["index"].tolist()))
+    a, b = key.index((e["branch"], e["index"] - 1)), key.index((e["branch"], e["index"]))
+    model = CruiseModel(VehicleParameters(**json.loads(str(fam["parameters_json"]))), str(fam["earth"]))
+    hs = HamiltonianSystem(model)
+    hs.integrator = cfg.integrator
+    thrust = np.asarray(fam["thrust"], float)
+    v = lambda i: np.concatenate([fam["y0"][i], fam["arc_lengths"][i], [fam["H"][i]]])
+    v_bif, Phi, mu = locate_period_doubling(hs, v(a), v(b), thrust)
+    log(f"period doubling at M between {fam['peak_altitude_mach'][a]:.5f} and "
+        f"{fam['peak_altitude_mach'][b]:.5f}: eigenvalue {mu.real:+.10f}{mu.imag:+.1e}j")
+    v2, thrust2, t_new, asym = switch_to_two_period(hs, v_bif, thrust, cfg.pd_epsilon)
+    log(f"two-period branch reached: halves differ by {asym:.3e} in arc length")
+    levels = ["max" if T == model.params.T_max else "min" for T in thrust2]
+    P2 = thrust2.size
+    R, Jac, prop, J = _fixed_H_system(hs, v2, thrust2)
+    orbit = Orbit(v2[:N_Y], v2[N_Y:N_Y + P2], thrust2, levels, J=float(J), H=float(v2[-1]))
+    return hs, orbit, None, t_new
 
 
 def start_orbit(cfg: FamilyConfig, log=print):
@@ -190,17 +237,26 @@ def locate_crossing(hs: HamiltonianSystem, a: Member, b: Member, thrust, levels)
 
 def run_family(cfg: FamilyConfig, log=print) -> dict:
     t0 = time.perf_counter()
-    hs, orbit, sol = start_orbit(cfg, log)
+    first_step = None
+    if cfg.period_doubling:
+        hs, orbit, sol, first_step = period_doubling_start(cfg, log)
+        directions = (1,)        # away from the bifurcation, along the new branch
+    else:
+        hs, orbit, sol = start_orbit(cfg, log)
+        directions = cfg.directions
     thrust = np.asarray(orbit.thrust, float)
     branches = []
-    for direction in cfg.directions:
+    for direction in directions:
         st = ContinuationSettings(**{**cfg.settings.__dict__, "direction": direction})
 
         def progress(m, direction=direction):
             log(f"[{'+' if direction > 0 else '-'}] {m.index:4d}  M {m.peak_altitude_mach:8.5f}  "
                 f"H {m.H:.10f}  J {m.J:.10f}  H-J {m.H - m.J:+.3e}  r_p {m.period:.6f}  "
                 f"step {m.step:.3g}  newton {m.newton_iterations}")
-        branches.append((direction, continue_family(hs, orbit, st, progress)))
+        fam = continue_family(hs, orbit, st, progress, initial_direction=first_step)
+        for m in fam.members:
+            m.branch = int(direction)
+        branches.append((direction, fam))
     # One list of members ordered along the family: the decreasing branch reversed.
     members, events, stops = [], [], []
     for direction, fam in branches:
@@ -243,7 +299,7 @@ def run_family(cfg: FamilyConfig, log=print) -> dict:
             rep = verify_orbit(hs, closed, free_period=False, direct_check=False).report
             failed = [k for k, v in rep["conditions"].items() if k != "first_order" and not v["pass"]]
             m.verdict = "second-order tests pass" if not failed else "fail: " + " ".join(failed)
-    return {"hs": hs, "members": members, "events": events, "stops": stops,
+    return {"hs": hs, "members": members, "events": events, "stops": stops, "thrust": thrust,
             "crossings": crossings, "failed_crossings": failed, "start_solution": sol,
             "seconds": time.perf_counter() - t0}
 
@@ -295,6 +351,8 @@ def family_arrays(run: dict) -> dict:
     return {
         "format": np.array(FAMILY_FORMAT), "format_version": np.array(FAMILY_VERSION),
         "index": np.array([m.index for m in ms]), "s": np.array([m.s for m in ms]),
+        "branch": np.array([m.branch for m in ms]),
+        "thrust": np.asarray(run["thrust"], float),
         "H": np.array([m.H for m in ms]), "J": np.array([m.J for m in ms]),
         "period": np.array([m.period for m in ms]),
         "arc_lengths": np.array([m.durations for m in ms]),
