@@ -140,8 +140,9 @@ def test_family_bad_input(tmp_path, capsys, data, key):
 
 def test_family_figures_are_drawn_from_the_stored_files(flat_family, spherical_family, tmp_path):
     from verify.figures import family_figures
-    for (_, _, _, out), expected in ((flat_family, {"fig1_family.png", "fig2_crossing.png"}),
-                                     (spherical_family, {"fig7_family.png",
+    for (_, _, _, out), expected in ((flat_family, {"fig1_family.png", "fig2_crossing.png",
+                                                    "h_minus_j.png"}),
+                                     (spherical_family, {"fig7_family.png", "h_minus_j.png",
                                                          "fig8_periodic_vs_steady.png"})):
         d = tmp_path / out.name / "figs"
         paths = family_figures(str(out / "family.npz"), str(out / "summary.json"), str(d))

@@ -57,6 +57,15 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
                     textcoords="offset points", xytext=(6, -24), fontsize=7)
     name = "fig1_family.png" if earth == "flat" else "fig7_family.png"
     paths.append(_finish(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)", label, os.path.join(out_dir, name)))
+    # H - J along the family: its zeros are the free-period orbits.
+    fig, ax = plt.subplots(figsize=(6.6, 4.0))
+    ax.plot(M, H - J, "-", color="tab:purple", label="H − J along the family")
+    ax.axhline(0.0, color="k", lw=0.8)
+    for c in cross:
+        ax.plot([c["peak_altitude_mach"]], [0.0], "ko", ms=6)
+    paths.append(_finish(plt, fig, ax, MACH_LABEL, "H − J (lb/ft)",
+                         "H − J along the family (zeros: H = J orbits)",
+                         os.path.join(out_dir, "h_minus_j.png")))
     if earth == "flat" and cross:
         # Fig. 2: the crossing of least J in detail.
         c = min(cross, key=lambda c: c["J"])
