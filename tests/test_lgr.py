@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from numpy.polynomial import legendre as L
 
-from transcription.lgr import (differentiation_matrix, interpolation_matrix, lgr_differentiation_matrix,
-                               lgr_nodes, state_points)
+from transcription.lgr import (interpolation_matrix, lgr_differentiation_matrix, lgr_nodes,
+                               state_points)
 from transcription.mesh import OrbitGrid, PhaseMesh
 
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from transcription.lgr import lgr_differentiation_matrix, lgr_nodes
+from transcription.lgr import lgr_differentiation_matrix
 from transcription.mesh import OrbitGrid, PhaseMesh
 
 

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from transcription.analysis import diagnostics, model_of
+from transcription.analysis import model_of
 from transcription.cli import main as optimize_main
 from transcription.config import load_config
 from transcription.run import solve
@@ -71,8 +71,7 @@ def test_stored_solution_round_trips(flat_run, tmp_path):
 
 def test_warm_start_from_stored_solution_on_a_new_mesh(flat_run, tmp_path):
     _, path = flat_run
-    cfg_text = open(FLAT_CONFIG).read().replace("segments: 8", "segments: 6") + \
-        f"\n# warm start\n"
+    cfg_text = open(FLAT_CONFIG).read().replace("segments: 8", "segments: 6")
     import yaml
     data = yaml.safe_load(cfg_text)
     data["guess"] = {"from": path}

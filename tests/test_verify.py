@@ -1,6 +1,5 @@
 """The indirect verifier on the flat-Earth optimum, and checks of its machinery."""
 import json
-import os
 
 import numpy as np
 import pytest
@@ -10,7 +9,7 @@ from scipy.integrate import solve_ivp
 from verify.cli import main as verify_main
 from verify.compare import direct_vs_indirect
 from verify.hamiltonian import N_Y
-from verify.monodromy import jump_matrix, monodromy, symplectic_defect, transition_grid
+from verify.monodromy import jump_matrix, monodromy, symplectic_defect
 from verify.riccati import candidates, riccati_rhs
 from verify.shooting import shoot
 from verify.sufficiency import period_sensitivity, verify_orbit
@@ -58,7 +57,7 @@ def test_direct_and_indirect_agree(flat_run, flat_system, flat_shot, flat_verifi
 
 def _switched_flow(hs, orbit, y0, rp):
     """y(r_p) of the trajectory from y0 with switches found by H_T = 0 (events)."""
-    T_hi, T_lo = max(orbit.thrust), min(orbit.thrust)
+    T_hi = max(orbit.thrust)
     y, r, k = np.asarray(y0, float), 0.0, 0
     while r < rp - 1e-15:
         T = orbit.thrust[k % len(orbit.thrust)]
@@ -135,7 +134,6 @@ def test_riccati_P_solves_the_riccati_equation_along_the_orbit(flat_system, flat
     # Symmetric all along, and P' = -PA - A^T P - PBP + C by central differences inside arc 0.
     assert max(np.max(np.abs(p - p.T)) / np.max(np.abs(p)) for p in P) < 1e-8
     idx = np.nonzero(arcs == 0)[0][5:-5:20]
-    y_arc = [None] * len(r)
     from verify.flow import integrate_arc
     for i in idx:
         h = r[i + 1] - r[i]

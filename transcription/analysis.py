@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from problems import CruiseModel, VehicleParameters, flat_steady_cost, steady_cruise_at_energy
-from .mesh import interpolate_collocated
 from .solution import OrbitSolution
 
 

@@ -10,7 +10,7 @@ average of the running cost, J = (1/r_p) * integral(ell), in lb/ft.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np

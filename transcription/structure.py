@@ -15,7 +15,7 @@ import numpy as np
 
 from problems import CruiseModel
 from .mesh import OrbitGrid, interpolate_collocated
-from .nlp import Guess, NLPResult, PeriodicCollocationNLP
+from .nlp import Guess, NLPResult
 
 
 @dataclass

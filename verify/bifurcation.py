@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .continuation import (ContinuationSettings, _fixed_H_system, correct, eigen_class,
-                           monodromy_from_prop, tangent)
+from .continuation import (ContinuationSettings, _fixed_H_system, correct, monodromy_from_prop,
+                           tangent)
 from .hamiltonian import HamiltonianSystem, N_Y
 
 

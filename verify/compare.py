@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from transcription.mesh import interpolate_collocated
 from transcription.solution import OrbitSolution
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem, N_X

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .flow import integrate_arc, sample_arc
-from .hamiltonian import HamiltonianSystem, N_X, N_Y
+from .flow import sample_arc
+from .hamiltonian import HamiltonianSystem, N_Y
 from .monodromy import compose_monodromy
 from .shooting import Orbit, residual_and_jacobian
 

@@ -4,10 +4,9 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import yaml

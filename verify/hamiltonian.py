@@ -11,8 +11,6 @@ with the variational matrix K H_yy from the Jacobian of that vector field.
 """
 from __future__ import annotations
 
-from functools import cached_property
-
 import casadi as ca
 import numpy as np
 

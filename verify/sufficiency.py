@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .flow import DenseOrbit, integrate_arc
+from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem, N_X, N_Y
 from .monodromy import (flow_eigenvector_defect, monodromy_from_grid, spectrum,
                         symplectic_defect, transition_grid)
 from .riccati import candidates, propagate_candidate
 from .second_variation import direct_second_variation
-from .shooting import Orbit, ShootingResult, residual_and_jacobian
+from .shooting import Orbit, ShootingResult
 
 # Tolerances of the tests, each with the reason for its size.
 CLOSURE_TOL = 1e-10        # DOP853 at rtol 1e-13 reproduces y(r_p) to ~1e-12
