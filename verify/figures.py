@@ -46,6 +46,9 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
     paths = []
     label = "Fig. 1  Periodic family, flat Earth" if earth == "flat" else \
         "Fig. 7  Periodic family, spherical Earth"
+    arcs = d["arc_lengths"].shape[1]
+    if arcs > 2:
+        label += f" ({arcs} arcs per period: a multi-period family)"
     fig, ax = plt.subplots(figsize=(6.6, 4.8))
     ax.plot(M, J, "-", color="tab:blue", label="performance index J")
     ax.plot(M, H, "--", color="tab:red", label="Hamiltonian H")
