@@ -27,7 +27,8 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"family: error: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:
+    except (RuntimeError, ValueError, ArithmeticError) as exc:
+        # Numerical failure of the start orbit or the branch switch: a message, not a traceback.
         print(f"family: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
