@@ -78,6 +78,14 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("optimize: interrupted; nothing written", file=sys.stderr)
         return 130
+    except (RuntimeError, ValueError, ArithmeticError) as exc:
+        # A numerical failure outside Ipopt's own status (e.g. in the guess): say so,
+        # leave a failure summary and keep any earlier solution.
+        out = args.out or os.path.join("runs", cfg.name)
+        os.makedirs(out, exist_ok=True)
+        write_json(os.path.join(out, "summary.json"), {"status": "error", "message": str(exc)})
+        print(f"optimize: failed: {exc}", file=sys.stderr)
+        return 1
     summary = result.summary
     ok = summary["status"] == "optimal" and not summary["degenerate_period"]
     if summary["status"] == "optimal" and summary["degenerate_period"]:

@@ -112,7 +112,11 @@ def main(argv=None) -> int:
         print(f"verify: shooting did not converge ({shot.message}; residual {shot.residual_norm:.3e} "
               f"after {shot.iterations} iterations)", file=sys.stderr)
         return 1
-    ver = verify_orbit(hs, shot, free_period=not fixed)
+    try:
+        ver = verify_orbit(hs, shot, free_period=not fixed)
+    except (RuntimeError, ValueError, ArithmeticError) as exc:
+        print(f"verify: the tests failed numerically on the converged orbit: {exc}", file=sys.stderr)
+        return 1
     rep = ver.report
     rep["period_mode"] = "fixed" if fixed else "free"
     if fixed:
