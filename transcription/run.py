@@ -198,6 +198,12 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
         summary.setdefault("warnings", []).append(
             f"arcs {summary['vanishing_arcs']} shrank to the minimum phase duration: the orbit has "
             "fewer arcs than configured (try phases: auto, or drop them)")
+    if summary["status"] == "optimal" and not summary["period_fixed"] and (
+            abs(summary["H_minus_J"]) > 1e-6 or summary["H_variation"] > 1e-6):
+        summary.setdefault("warnings", []).append(
+            f"H is not constant to 1e-6 (H - J {summary['H_minus_J']:.1e}, variation "
+            f"{summary['H_variation']:.1e}): the mesh is too coarse for accurate costates; refine it "
+            "(mesh.tolerance) before verifying")
     if cfg.earth == "spherical" and not summary["period_fixed"]:
         summary.setdefault("warnings", []).append(
             "free period over a spherical Earth: the infimum is at orbital speed (J -> 0); fix the "
