@@ -118,3 +118,12 @@ def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
     path.write_text("phases: [max, min]\nproblem: {parameters: {T_max: 5e4, nu: 1e-1}}\n")
     cfg = load_config(str(path))
     assert cfg.parameters.T_max == 5e4 and cfg.parameters.nu == 0.1
+
+
+@pytest.mark.parametrize("module,args", [("transcription.cli", []), ("transcription.cli", ["--bogus", "x"]),
+                                         ("verify.cli", []), ("verify.family_cli", [])])
+def test_command_line_misuse_is_one_line(module, args):
+    proc = subprocess.run([sys.executable, "-m", module] + args, cwd=ROOT, capture_output=True,
+                          text=True)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "error" in proc.stderr

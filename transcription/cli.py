@@ -6,11 +6,11 @@ is written, and an earlier good solution.npz is kept.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 
+from .cliutil import OneLineParser
 from .config import ConfigError, load_config
 from .solution import save_solution, write_atomic
 
@@ -59,7 +59,7 @@ def format_summary(s: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="optimize", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="optimize", description=__doc__.splitlines()[0])
     parser.add_argument("config", help="YAML run configuration")
     parser.add_argument("--out", help="output directory (default runs/<config name>)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")

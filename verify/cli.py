@@ -7,7 +7,8 @@ not converge, 2 bad input.
 """
 from __future__ import annotations
 
-import argparse
+
+from transcription.cliutil import OneLineParser
 import json
 import os
 import sys
@@ -72,7 +73,7 @@ def format_table(rep: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="verify", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="verify", description=__doc__.splitlines()[0])
     parser.add_argument("solution", help="a solution.npz written by optimize")
     parser.add_argument("--json", help="output file (default verification.json beside the solution)")
     parser.add_argument("--period", choices=("auto", "free", "fixed"), default="auto",

@@ -5,13 +5,14 @@ Exit codes: 0 the family was traced, 1 the start orbit could not be closed,
 """
 from __future__ import annotations
 
-import argparse
+
+from transcription.cliutil import OneLineParser
 import os
 import sys
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="family", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="family", description=__doc__.splitlines()[0])
     parser.add_argument("config", help="YAML family configuration")
     parser.add_argument("--out", help="output directory (default runs/<config name>)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
