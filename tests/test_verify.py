@@ -218,9 +218,10 @@ def test_verify_rejects_bad_files(flat_run, tmp_path, capsys):
         assert len(err.splitlines()) == 1 and str(path) in err and word in err, err
 
 
-def test_perturbed_input_is_never_called_minimizing(flat_run, tmp_path, capsys):
-    """Costates flipped in sign: the shooting either fails cleanly (exit 1) or finds
-    an extremal that is not called minimizing."""
+def test_perturbed_input_is_reported_not_rubber_stamped(flat_run, tmp_path, capsys):
+    """Costates flipped in sign.  Shooting either fails cleanly (exit 1), or converges to an
+    extremal and verifies that orbit: here it finds the true optimum again, and the report
+    says the verified orbit is not the stored one (the costates differ by 2 relative)."""
     from transcription.solution import load_solution, save_solution
     sol = load_solution(flat_run[1])
     sol.lam = -sol.lam
@@ -231,7 +232,12 @@ def test_perturbed_input_is_never_called_minimizing(flat_run, tmp_path, capsys):
     assert "Traceback" not in captured.err
     rep = json.loads((tmp_path / "v.json").read_text())
     assert code in (0, 1)
-    assert rep["verdict"] != "locally_minimizing"
+    if code == 0:
+        assert rep["direct_vs_indirect"]["costates"] > 1.0
+        assert any("not the stored one" in w for w in rep["warnings"])
+        assert "WARNING" in captured.out
+        if rep["verdict"] == "locally_minimizing":
+            assert abs(rep["J"] - flat_run[0].solution.J) / rep["J"] < 1e-10
 
 
 def test_fixed_period_solution_is_verified_at_its_period(tmp_path, capsys):
@@ -255,3 +261,44 @@ def test_fixed_period_solution_is_verified_at_its_period(tmp_path, capsys):
     # H != J is allowed here, and the fixed-period reduced Hessian is positive definite.
     assert abs(rep["H_minus_J"]) > 1e-3
     assert rep["direct_second_variation"]["positive"]
+
+
+def test_multiple_shooting_reproduces_the_flat_optimum(flat_run, tmp_path, capsys):
+    assert verify_main([flat_run[1], "--nodes", "4", "--json", str(tmp_path / "v.json")]) == 0
+    capsys.readouterr()
+    rep = json.loads((tmp_path / "v.json").read_text())
+    assert "multiple shooting" in rep["message"]
+    assert rep["verdict"] == "locally_minimizing"
+    assert rep["closure"] <= 1e-12 and abs(rep["H_minus_J"]) <= 1e-12
+    assert abs(rep["J"] - flat_run[0].solution.J) / rep["J"] < 1e-8
+
+
+def test_unstable_subsonic_orbit_is_closed_by_multiple_shooting(tmp_path, capsys):
+    """The cheaper M ~ 2 orbit of the 2-arc NLP (no Mach box) has monodromy eigenvalues
+    ~1e8: one pass per arc cannot close it, nodes inside the arcs can.  Closed, it
+    violates the switching law near r = 0, so it is not an extremal of the problem."""
+    import yaml
+    from transcription.config import load_config
+    from transcription.run import solve
+    from transcription.solution import save_solution
+    from .conftest import FLAT_CONFIG
+    data = yaml.safe_load(open(FLAT_CONFIG))
+    data["bounds"] = {}
+    data["guess"].update(mach=2.0, period=0.6)
+    data["mesh"] = {"segments": 8, "degree": 8, "tolerance": 1e-10, "max_degree": 14}
+    data["solver"]["print_level"] = 0
+    cfg_path = tmp_path / "sub.yaml"
+    cfg_path.write_text(yaml.safe_dump(data))
+    res = solve(load_config(str(cfg_path)))
+    assert res.summary["status"] == "optimal" and res.summary["J"] == pytest.approx(1.7393075, abs=1e-6)
+    path = tmp_path / "solution.npz"
+    save_solution(res.solution, str(path))
+    assert verify_main([str(path)]) == 0
+    capsys.readouterr()
+    rep = json.loads((tmp_path / "verification.json").read_text())
+    assert "multiple shooting" in rep["message"]
+    assert rep["closure"] < 1e-11
+    assert max(abs(complex(*z)) for z in rep["eigenvalues"]) > 1e7
+    assert rep["symplectic_defect_relative"] < 1e-10
+    assert rep["conditions"]["first_order"]["switching_law_holds"] is False
+    assert rep["verdict"] == "not_minimizing"

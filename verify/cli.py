@@ -54,7 +54,8 @@ def format_table(rep: dict) -> str:
     lines = [f"J = {rep['J']:.15g} lb/ft   H = {rep['H']:.15g}   r_p = {rep['period']:.15g}",
              f"switch ranges {rep['switch_ranges']}",
              f"monodromy eigenvalues: {ev}",
-             f"symplectic defect {rep['symplectic_defect']:.2e}, flow-eigenvector defect "
+             f"symplectic defect {rep['symplectic_defect']:.2e} (relative to |Phi|^2: "
+             f"{rep['symplectic_defect_relative']:.1e}), flow-eigenvector defect "
              f"{rep['flow_eigenvector_defect']:.2e}", ""]
     lines += [f"{name:<{w}}  {mark(ok)}  {text}" for name, text, ok in rows]
     dsv = rep.get("direct_second_variation")
@@ -72,10 +73,24 @@ def format_table(rep: dict) -> str:
     return "\n".join(lines)
 
 
+def direct_nodes(sol, K: int) -> np.ndarray:
+    """y at K equally spaced nodes of every arc of a stored solution, shape (P*K, 6)."""
+    from transcription.mesh import interpolate_collocated
+    starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
+    r = np.concatenate([starts[k] + sol.durations[k] * np.arange(K) / K
+                        for k in range(len(sol.durations))])
+    X = sol.grid.interpolate(sol.X, sol.durations, r)
+    lam = interpolate_collocated(sol.grid, sol.lam, sol.durations, r)
+    return np.vstack([X, lam]).T
+
+
 def main(argv=None) -> int:
     parser = OneLineParser(prog="verify", description=__doc__.splitlines()[0])
     parser.add_argument("solution", help="a solution.npz written by optimize")
     parser.add_argument("--json", help="output file (default verification.json beside the solution)")
+    parser.add_argument("--nodes", type=int, default=0,
+                        help="multiple shooting with this many nodes per arc (default: single "
+                             "shooting, and 8 nodes if that fails)")
     parser.add_argument("--period", choices=("auto", "free", "fixed"), default="auto",
                         help="verify as a free-period orbit (H = J) or at its stored period; "
                              "auto: fixed when the run that wrote it held the period")
@@ -92,7 +107,7 @@ def main(argv=None) -> int:
     from transcription.analysis import model_of
     from .compare import direct_vs_indirect
     from .hamiltonian import HamiltonianSystem
-    from .shooting import shoot
+    from .shooting import shoot, shoot_multiple
     from .sufficiency import verify_orbit
 
     t0 = time.perf_counter()
@@ -103,8 +118,20 @@ def main(argv=None) -> int:
         return 2
     y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
     fixed = args.period == "fixed" or (args.period == "auto" and bool(sol.stats.get("period_fixed")))
-    shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels,
-                 period_target=sol.period if fixed else None)
+    period_target = sol.period if fixed else None
+    shot = None
+    if args.nodes < 2:
+        shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels,
+                     period_target=period_target)
+    if shot is None or not shot.success:
+        # Strongly unstable orbits defeat one pass per arc: shoot from nodes inside the
+        # arcs, taken from the direct solution.
+        K = args.nodes if args.nodes >= 2 else 8
+        first = shot
+        shot = shoot_multiple(hs, direct_nodes(sol, K), sol.durations, sol.thrust,
+                              sol.thrust_levels, K=K, period_target=period_target)
+        if not shot.success and first is not None:
+            shot.message = f"single shooting: {first.message}; {shot.message}"
     out = args.json or os.path.join(os.path.dirname(os.path.abspath(args.solution)), "verification.json")
     if not shot.success:
         rep = {"converged": False, "message": shot.message, "shooting_history": shot.history,
@@ -123,10 +150,18 @@ def main(argv=None) -> int:
     if fixed:
         rep["reason"] += " (as a fixed-period orbit: H = J is not required)"
     rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
+    d = rep["direct_vs_indirect"]
+    if d["states"] > 1e-3 or d["costates"] > 1e-1:
+        # Shooting may converge to another extremal than the one stored; say so.
+        rep.setdefault("warnings", []).append(
+            f"the verified orbit is not the stored one (relative differences: states "
+            f"{d['states']:.2e}, costates {d['costates']:.2e}); the verdict is about the verified orbit")
     rep["seconds"] = time.perf_counter() - t0
     rep["solution"] = os.path.abspath(args.solution)
     write_atomic(out, (json.dumps(rep, indent=2, default=float) + "\n").encode())
     print(format_table(rep))
+    for w in rep.get("warnings", []):
+        print(f"WARNING: {w}")
     print(f"written {out}  ({rep['seconds']:.2f} s)")
     return 0
 

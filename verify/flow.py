@@ -167,33 +167,60 @@ def split_variational(z: np.ndarray):
 
 
 class DenseOrbit:
-    """The orbit's DOP853 dense output, arc by arc, integrated once and reused.
+    """The orbit's DOP853 dense output, integrated once and reused.
 
-    Calling it with ranges r in [0, r_p] gives y(r), shape (6, len(r)); at a
-    switch the value of the arc that starts there is returned.
+    Without multiple-shooting nodes each arc is one piece, integrated from the
+    end of the previous arc.  With nodes (orbit.nodes, K per arc) every piece
+    starts at its own node, so a strongly unstable orbit is never integrated
+    over more than 1/K of an arc.  Calling it with ranges r in [0, r_p] gives
+    y(r), shape (6, len(r)); at a piece boundary the piece that starts there wins.
+
+    Attributes
+    ----------
+    pieces : list of dict
+        arc, r0, length, dense, y_start, y_end, cost.
+    ends : list of ndarray (6,)
+        y at the end of each arc (its last piece).
+    costs : list of float
+        Integral of the running cost over each arc.
+    continuity_defect : float
+        max |y_end of a piece - y_start of the next| around the orbit (the closure).
     """
 
     def __init__(self, hs: HamiltonianSystem, orbit):
-        self.starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
-        self.durations = np.asarray(orbit.durations, float)
-        self.arcs, self.costs, self.ends = [], [], []
+        durations = np.asarray(orbit.durations, float)
+        P = durations.size
+        starts = np.concatenate([[0.0], np.cumsum(durations)])
+        K = orbit.nodes_per_arc if getattr(orbit, "nodes", None) is not None else 1
+        self.pieces = []
         y = orbit.y0
-        for k in range(len(self.durations)):
-            arc = integrate_arc(hs, y, orbit.thrust[k], self.durations[k], dense=True)
-            self.arcs.append(arc.dense)
-            self.costs.append(arc.cost)
+        for j in range(P * K):
+            k, i = divmod(j, K)
+            L = durations[k] / K
+            y_start = orbit.nodes[j] if K > 1 or getattr(orbit, "nodes", None) is not None else y
+            arc = integrate_arc(hs, y_start, orbit.thrust[k], L, dense=True)
+            self.pieces.append({"arc": k, "r0": starts[k] + i * L, "length": L, "dense": arc.dense,
+                                "y_start": np.asarray(y_start, float), "y_end": arc.y,
+                                "cost": arc.cost})
             y = arc.y
-            self.ends.append(y)
-        self.y_end = y
+        self.durations, self.starts = durations, starts
+        self.ends = [p["y_end"] for j, p in enumerate(self.pieces)
+                     if j == len(self.pieces) - 1 or self.pieces[j + 1]["arc"] != p["arc"]]
+        self.costs = [sum(p["cost"] for p in self.pieces if p["arc"] == k) for k in range(P)]
+        nxt = [p["y_start"] for p in self.pieces[1:]] + [np.asarray(orbit.y0, float)]
+        self.continuity_defect = float(max(np.max(np.abs(p["y_end"] - q))
+                                           for p, q in zip(self.pieces, nxt)))
+        self.y_end = self.pieces[-1]["y_end"]
 
     def __call__(self, r) -> np.ndarray:
         r = np.atleast_1d(np.asarray(r, float))
         out = np.empty((N_Y, r.size))
-        P = len(self.arcs)
-        for k in range(P):
-            upper = (r <= self.starts[k + 1]) if k == P - 1 else (r < self.starts[k + 1])
-            mask = (r >= self.starts[k]) & upper
-            if np.any(mask):
-                out[:, mask] = self.arcs[k](np.clip(r[mask] - self.starts[k], 0.0,
-                                                    self.durations[k]))[:N_Y]
+        # Each range goes to the last piece starting at or before it (so the end of the
+        # period, and any rounding past it, lands on the last piece).
+        r0 = np.array([p["r0"] for p in self.pieces])
+        which = np.clip(np.searchsorted(r0, r, side="right") - 1, 0, len(self.pieces) - 1)
+        for j in np.unique(which):
+            p = self.pieces[j]
+            mask = which == j
+            out[:, mask] = p["dense"](np.clip(r[mask] - p["r0"], 0.0, p["length"]))[:N_Y]
         return out

@@ -156,26 +156,31 @@ def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 2
         y at the start of each arc, and y(r_p) last.
     """
     P = len(orbit.thrust)
+    K = orbit.nodes_per_arc if orbit.nodes is not None else 1
     y = orbit.y0
     Phi0 = np.eye(N_Y)
-    r0 = 0.0
-    rs, Phis, arcs, ys = [], [], [], [y]
-    for k in range(P):
-        L = orbit.durations[k]
-        t_eval = np.linspace(0.0, L, points_per_arc)
-        arc = integrate_arc(hs, y, orbit.thrust[k], L, variational=True, t_eval=t_eval, **tol)
+    rs, Phis, arcs, ys = [], [], [], [orbit.y0]
+    starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
+    per_piece = max(points_per_arc // K, 8)
+    for j in range(P * K):
+        k, i = divmod(j, K)
+        L = orbit.durations[k] / K
+        y_start = orbit.nodes[j] if orbit.nodes is not None else y
+        t_eval = np.linspace(0.0, L, per_piece)
+        arc = integrate_arc(hs, y_start, orbit.thrust[k], L, variational=True, t_eval=t_eval, **tol)
         Z = arc.samples
-        for j in range(Z.shape[1]):
-            Phi_loc = Z[N_Y:N_Y + N_Y * N_Y, j].reshape((N_Y, N_Y), order="F")
-            rs.append(r0 + t_eval[j])
+        first = 0 if i == 0 else 1          # inside an arc, pieces share their end points
+        for q in range(first, Z.shape[1]):
+            Phi_loc = Z[N_Y:N_Y + N_Y * N_Y, q].reshape((N_Y, N_Y), order="F")
+            rs.append(starts[k] + i * L + t_eval[q])
             Phis.append(Phi_loc @ Phi0)
             arcs.append(k)
         y = arc.y
-        ys.append(y)
         Phi0 = arc.Phi @ Phi0
-        if P > 1:
-            Phi0 = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P]) @ Phi0
-        r0 += L
+        if i == K - 1:
+            ys.append(y)
+            if P > 1:
+                Phi0 = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P]) @ Phi0
     return np.array(rs), np.array(Phis), np.array(arcs), Phi0, ys
 
 

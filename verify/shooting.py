@@ -49,6 +49,8 @@ class Orbit:
     thrust_levels: list
     J: float = float("nan")
     H: float = float("nan")
+    nodes: np.ndarray | None = None   # (P*K, 6) node states of multiple shooting, or None
+    nodes_per_arc: int = 1
 
     @property
     def period(self) -> float:
@@ -88,12 +90,18 @@ class ShootingResult:
     dJ_dw: np.ndarray | None = None
     H_target: float | None = None
 
+    @property
+    def H_row(self) -> int:
+        """Row of the H condition in the residual."""
+        P = len(self.orbit.thrust)
+        n_states = N_Y * (self.orbit.nodes.shape[0] if self.orbit.nodes is not None else 1)
+        return n_states + (P if P > 1 else 0)
+
     def fixed_H_jacobian(self) -> np.ndarray:
         """Jacobian of the fixed-H system (H(y0) - H_target) at the solution."""
         Jac = self.jacobian.copy()
         if self.H_target is None:
-            row = N_Y + (len(self.orbit.thrust) if len(self.orbit.thrust) > 1 else 0)
-            Jac[row] += self.dJ_dw
+            Jac[self.H_row] += self.dJ_dw
         return Jac
 
 
@@ -279,3 +287,98 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
     orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(J), H=float(H0))
     return ShootingResult(success, message, orbit, len(history) - 1, history[-1], history, nfev,
                           Jac, R, prop.dJ if prop is not None else None, H_target)
+
+
+def multiple_residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, K: int,
+                                   H_target=None, period_target=None):
+    """Multiple shooting: K nodes per arc, w = [node states (P*K x 6, row-major), arc lengths].
+
+    Conditions: continuity from each node to the next (the last to the first closes the
+    orbit), H_T = 0 at the node that starts each arc, and the H (or period) condition.
+    """
+    thrust = np.asarray(thrust, float)
+    P = thrust.size
+    N = P * K
+    Y = w[:N_Y * N].reshape(N, N_Y)
+    D = w[N_Y * N:]
+    if np.any(D <= 0):
+        raise ValueError("non-positive arc length")
+    n = w.size
+    rows = N_Y * N + (P if P > 1 else 0) + 1
+    R = np.zeros(rows)
+    Jac = np.zeros((rows, n))
+    Q = 0.0
+    dQ = np.zeros(n)
+    sw_scale = float(np.ptp(thrust)) if P > 1 else 1.0
+    for j in range(N):
+        k = j // K
+        arc = integrate_arc(hs, Y[j], thrust[k], D[k] / K, variational=True)
+        jn = (j + 1) % N
+        R[N_Y * j:N_Y * j + N_Y] = arc.y - Y[jn]
+        Jac[N_Y * j:N_Y * j + N_Y, N_Y * j:N_Y * j + N_Y] += arc.Phi
+        Jac[N_Y * j:N_Y * j + N_Y, N_Y * jn:N_Y * jn + N_Y] -= np.eye(N_Y)
+        Jac[N_Y * j:N_Y * j + N_Y, N_Y * N + k] = hs.dy(arc.y, thrust[k]) / K
+        Q += arc.cost
+        dQ[N_Y * j:N_Y * j + N_Y] += arc.cost_y
+        dQ[N_Y * N + k] += float(hs.ell(arc.y, thrust[k])) / K
+    r = N_Y * N
+    if P > 1:
+        for k in range(P):
+            j = k * K
+            R[r + k] = sw_scale * hs.switching(Y[j])
+            Jac[r + k, N_Y * j:N_Y * j + N_Y] = sw_scale * hs.switching_gradient(Y[j])
+        r += P
+    period = D.sum()
+    J = Q / period
+    dJ = dQ / period
+    dJ[N_Y * N:] -= Q / period**2
+    H0 = hs.hamiltonian(Y[0], thrust[0])
+    if period_target is not None:
+        R[r] = period - period_target
+        Jac[r, N_Y * N:] = 1.0
+    else:
+        R[r] = H0 - (J if H_target is None else H_target)
+        Jac[r, :N_Y] = np.asarray(hs.H_y(Y[0], thrust[0])).ravel()
+        if H_target is None:
+            Jac[r] -= dJ
+    return R, Jac, J, H0, dJ
+
+
+def shoot_multiple(hs: HamiltonianSystem, nodes, durations, thrust, thrust_levels=None, K: int = 8,
+                   H_target=None, period_target=None, tol: float = 1e-13,
+                   max_iter: int = 30) -> ShootingResult:
+    """Gauss-Newton multiple shooting, for orbits too unstable for one pass per arc.
+
+    nodes : array_like, shape (P*K, 6)
+        Guess of y at the K equally spaced nodes of every arc (the first is the switch).
+    """
+    thrust = np.asarray(thrust, float)
+    levels = list(thrust_levels) if thrust_levels is not None else [str(t) for t in thrust]
+    nodes = np.asarray(nodes, float)
+    w = np.concatenate([nodes.ravel(), np.asarray(durations, float)])
+    scale = max(1.0, np.max(np.abs(nodes)))
+    history, message, success = [], "maximum iterations reached", False
+    R = Jac = dJ = None
+    J = H0 = float("nan")
+    for it in range(max_iter + 1):
+        try:
+            R, Jac, J, H0, dJ = multiple_residual_and_jacobian(hs, w, thrust, K, H_target,
+                                                               period_target)
+        except (RuntimeError, ValueError) as exc:
+            message = f"diverged: {exc}"
+            history.append(float("inf"))
+            break
+        norm = float(np.max(np.abs(R)))
+        history.append(norm)
+        if norm <= tol * scale:
+            success, message = True, "converged"
+            break
+        if it == max_iter:
+            break
+        w = w - np.linalg.lstsq(Jac, R, rcond=None)[0]
+    N = thrust.size * K
+    Y = w[:N_Y * N].reshape(N, N_Y)
+    orbit = Orbit(Y[0].copy(), w[N_Y * N:].copy(), thrust.copy(), levels, J=float(J), H=float(H0),
+                  nodes=Y.copy(), nodes_per_arc=K)
+    return ShootingResult(success, message + f" (multiple shooting, {K} nodes per arc)", orbit,
+                          len(history) - 1, history[-1], history, 0, Jac, R, dJ, H_target)

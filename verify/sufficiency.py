@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .flow import DenseOrbit
-from .hamiltonian import HamiltonianSystem, N_X, N_Y
+from .hamiltonian import HamiltonianSystem, N_X
 from .monodromy import (flow_eigenvector_defect, monodromy_from_grid, spectrum,
                         symplectic_defect, transition_grid)
 from .riccati import candidates, propagate_candidate
@@ -68,7 +68,7 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
     for k in range(P):
         L = orbit.durations[k]
         t = np.linspace(0.0, L, samples_per_arc)
-        Y = dense.arcs[k](t)[:N_Y]
+        Y = dense(r0 + t)
         Y[:, -1] = dense.ends[k]
         m = Y.shape[1]
         HT = np.asarray(hs.H_T.map(m)(Y)).ravel()
@@ -90,7 +90,7 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
     Hs = np.array(Hs)
     J = Q / orbit.period
     return OrbitCheck(
-        closure=float(np.max(np.abs(y - orbit.y0))), J=J,
+        closure=dense.continuity_defect, J=J,
         H_variation=float((Hs.max() - Hs.min()) / abs(J)),
         switch_residual=float(max(sw + [abs(hs.switching(orbit.y0)) * float(np.ptp(orbit.thrust))
                                          if P > 1 else 0.0])),
@@ -106,9 +106,9 @@ def period_sensitivity(shot: ShootingResult) -> float:
     """
     Jac = shot.fixed_H_jacobian()
     rhs = np.zeros(Jac.shape[0])
-    rhs[N_Y + (len(shot.orbit.thrust) if len(shot.orbit.thrust) > 1 else 0)] = 1.0
+    rhs[shot.H_row] = 1.0
     dw = np.linalg.lstsq(Jac, rhs, rcond=None)[0]
-    return float(np.sum(dw[N_Y:]))
+    return float(np.sum(dw[-len(shot.orbit.thrust):]))
 
 
 def switch_curvature(hs: HamiltonianSystem, y: np.ndarray, T_before: float, T_after: float,
@@ -296,6 +296,8 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
         "thrust_sequence": list(orbit.thrust_levels),
         "y0": [float(v) for v in orbit.y0],
         "symplectic_defect": sym,
+        # Relative to |Phi|^2: the absolute defect grows with the monodromy of unstable orbits.
+        "symplectic_defect_relative": sym / max(1.0, float(np.linalg.norm(mono.Phi, 2)) ** 2),
         "flow_eigenvector_defect": flow_def,
         "eigenvalues": [[float(z.real), float(z.imag)] for z in spec.eigenvalues],
         "unity_pair": [[float(z.real), float(z.imag)] for z in spec.unity_pair],
