@@ -1,0 +1,1 @@
+"""Tests of the periodic-cruise tool."""

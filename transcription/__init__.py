@@ -1,0 +1,1 @@
+"""The direct half: LGR collocation of periodic orbits, stored solutions and the optimize command."""

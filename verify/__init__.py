@@ -1,0 +1,1 @@
+"""The indirect half: the Hamiltonian system, shooting, second-order sufficiency tests, families."""
