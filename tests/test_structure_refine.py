@@ -59,6 +59,11 @@ def test_a_guess_leading_elsewhere_is_reported_as_found():
     assert s["peak_altitude_mach"] < 3.0
     assert abs(s["J"] - 1.757083418) > 1e-3
     assert [a["thrust"] for a in s["structure"]] == ["max", "min"]
+    # The detection saw rapid switching there (a possible singular arc) and says so;
+    # verify later finds the switching law violated on this 2-arc orbit.
+    assert s["structure_detection"]["rapid_switching"]
+    assert s["structure_detection"]["dropped_arcs"]
+    assert any("singular" in w for w in s["warnings"])
 
 
 def _grid_and_ranges(period=2.0):
