@@ -159,13 +159,6 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
     return ArcResult(z[:N_Y], float(z[N_Y]), None, None, sol.nfev, dense_out, samples)
 
 
-def split_variational(z: np.ndarray):
-    """Split an augmented variational vector (or array of them, shape (49, k))."""
-    y = z[:N_Y]
-    Phi = z[N_Y:N_Y + N_Y * N_Y]
-    return y, Phi
-
-
 class DenseOrbit:
     """The orbit's DOP853 dense output, integrated once and reused.
 
