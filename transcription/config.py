@@ -301,8 +301,8 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
                      mesh_degree=deg_default, refinement=refinement)
 
 
-def load_config(path: str) -> RunConfig:
-    """Read and check a YAML config file."""
+def read_yaml(path: str):
+    """(text, decoded document) of a YAML file; ConfigError with a one-line reason otherwise."""
     try:
         with open(path, "r", encoding="utf-8") as fh:
             text = fh.read()
@@ -312,11 +312,16 @@ def load_config(path: str) -> RunConfig:
         raise ConfigError(path, "<file>", "a readable UTF-8 YAML file",
                           type(exc).__name__, show_got=True) from None
     try:
-        data = yaml.load(text, Loader=YamlLoader)
+        return text, yaml.load(text, Loader=YamlLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
         raise ConfigError(path, "<file>", f"valid YAML{where}", show_got=False) from None
+
+
+def load_config(path: str) -> RunConfig:
+    """Read and check a YAML config file."""
+    text, data = read_yaml(path)
     cfg = parse_config(data, path, os.path.dirname(os.path.abspath(path)))
     cfg.text = text
     return cfg

@@ -9,9 +9,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
-from transcription.config import ConfigError, YamlLoader, check_mapping, check_number, check_pair
+from transcription.config import ConfigError, check_mapping, check_number, check_pair, read_yaml
 from transcription.solution import SolutionFileError, load_solution, save_solution, write_atomic
 from .continuation import (ContinuationSettings, Member, _fixed_H_system, continue_family,
                            orbit_samples)
@@ -47,16 +46,7 @@ class FamilyConfig:
 
 def load_family_config(path: str) -> FamilyConfig:
     src = path
-    try:
-        text = open(path, encoding="utf-8").read()
-    except FileNotFoundError:
-        raise ConfigError(src, "<file>", "an existing YAML file", show_got=False) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(src, "<file>", "a readable UTF-8 YAML file", type(exc).__name__) from None
-    try:
-        data = yaml.load(text, Loader=YamlLoader)
-    except yaml.YAMLError:
-        raise ConfigError(src, "<file>", "valid YAML", show_got=False) from None
+    text, data = read_yaml(path)
     if not isinstance(data, dict):
         raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
     check_mapping(src, "", data, {"name", "start", "continuation", "limits", "tests", "crossings",
