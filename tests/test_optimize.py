@@ -200,3 +200,22 @@ def test_flat_model_scaling_symmetry(flat_run, tmp_path):
     assert s["J"] == pytest.approx(base["J"] * 967.705 / 900.0, rel=1e-10)
     assert s["saving_percent"] == pytest.approx(base["saving_percent"], rel=1e-9)
 
+
+
+def test_collapsed_period_is_flagged_degenerate(tmp_path, capsys):
+    """Without the period homotopy this guess drives the period onto its floor: chattering
+    steady cruise (J = J_ss), which is reported as degenerate with exit code 1."""
+    import yaml
+    data = yaml.safe_load(open(FLAT_CONFIG))
+    data["bounds"] = {"period": [0.5, 10.0]}
+    data["guess"].update(mach=6.2, period=2.2, amplitude=0.07, fix_period_first=False)
+    cfg = tmp_path / "collapse.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    assert optimize_main([str(cfg), "--out", str(out), "--no-plots", "--quiet"]) == 1
+    text = capsys.readouterr().out
+    assert "collapsed" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "degenerate" and summary["degenerate_period"]
+    assert summary["J"] == pytest.approx(summary["J_steady"], rel=1e-5)
+    assert not (out / "solution.npz").exists()
