@@ -233,24 +233,42 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
     P = thrust.size
     w = np.concatenate([np.asarray(y0, float), np.asarray(durations, float)])
     anchor = (2, float(w[2])) if P == 1 else None
-    scale = max(1.0, np.max(np.abs(w[:N_Y])))
-    history = []
-    nfev = 0
+
+    def evaluate(v, jacobian):
+        R, Jac, prop, J, H0 = residual_and_jacobian(hs, v, thrust, H_target, anchor, jacobian,
+                                                    period_target, **int_tol)
+        return R, Jac, {"J": J, "H": H0, "dJ": prop.dJ, "nfev": prop.nfev}
+
+    gn = gauss_newton(evaluate, w, P, max(1.0, np.max(np.abs(w[:N_Y]))), tol, max_iter)
+    w, extra = gn["w"], gn["extra"]
+    orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(extra["J"]),
+                  H=float(extra["H"]))
+    return ShootingResult(gn["success"], gn["message"], orbit, len(gn["history"]) - 1,
+                          gn["history"][-1], gn["history"], gn["nfev"], gn["jacobian"],
+                          gn["residual"], extra["dJ"], H_target)
+
+
+def gauss_newton(evaluate, w, n_arcs: int, scale: float, tol: float, max_iter: int) -> dict:
+    """Gauss-Newton with a pseudo-inverse step, shared by single and multiple shooting.
+
+    evaluate(w, jacobian) -> (R, Jac or None, extra dict); it may raise RuntimeError or
+    ValueError when the flow cannot be integrated from w.  The last n_arcs entries of w
+    are arc lengths and must stay positive.  Full steps are taken, since they converge
+    even when the first one raises the residual (the family direction is curved);
+    a step is halved only when it cannot be integrated or blows the residual up.
+    """
+    history, nfev = [], 0
     R = Jac = None
-    message = "maximum iterations reached"
-    success = False
-    J = H0 = float("nan")
-    prop = None
+    extra = {"J": float("nan"), "H": float("nan"), "dJ": None}
+    message, success = "maximum iterations reached", False
     for it in range(max_iter + 1):
         try:
-            R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True,
-                                                        period_target, **int_tol)
+            R, Jac, extra = evaluate(w, True)
         except (RuntimeError, ValueError) as exc:
-            # The iterate left the region where the flow can be integrated.
             message = f"diverged: {exc}"
             history.append(float("inf"))
             break
-        nfev += prop.nfev
+        nfev += extra.get("nfev", 0)
         norm = float(np.max(np.abs(R)))
         history.append(norm)
         if norm <= tol * scale:
@@ -259,15 +277,12 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
         if it == max_iter:
             break
         step = -np.linalg.lstsq(Jac, R, rcond=None)[0]
-        # Full Gauss-Newton steps converge here even when the first one raises the
-        # residual (the family direction is curved); damp only a step that blows up.
         alpha, accepted = 1.0, False
         for _ in range(12):
             trial = w + alpha * step
-            if np.all(trial[N_Y:] > 0):
+            if np.all(trial[-n_arcs:] > 0):
                 try:
-                    Rt = residual_and_jacobian(hs, trial, thrust, H_target, anchor, False,
-                                               period_target, **int_tol)[0]
+                    Rt = evaluate(trial, False)[0]
                     if np.all(np.isfinite(Rt)) and np.max(np.abs(Rt)) < max(1e3 * norm, 1e-8):
                         accepted = True
                         break
@@ -280,13 +295,11 @@ def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_ta
         w = trial
         if np.max(np.abs(alpha * step)) <= 1e-15 * scale:
             message = "step below round-off before the residual met the tolerance"
-            R, Jac, prop, J, H0 = residual_and_jacobian(hs, w, thrust, H_target, anchor, True,
-                                                        period_target, **int_tol)
+            R, Jac, extra = evaluate(w, True)
             history.append(float(np.max(np.abs(R))))
             break
-    orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(J), H=float(H0))
-    return ShootingResult(success, message, orbit, len(history) - 1, history[-1], history, nfev,
-                          Jac, R, prop.dJ if prop is not None else None, H_target)
+    return {"w": w, "success": success, "message": message, "history": history, "nfev": nfev,
+            "jacobian": Jac, "residual": R, "extra": extra}
 
 
 def multiple_residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, K: int,
@@ -356,29 +369,18 @@ def shoot_multiple(hs: HamiltonianSystem, nodes, durations, thrust, thrust_level
     levels = list(thrust_levels) if thrust_levels is not None else [str(t) for t in thrust]
     nodes = np.asarray(nodes, float)
     w = np.concatenate([nodes.ravel(), np.asarray(durations, float)])
-    scale = max(1.0, np.max(np.abs(nodes)))
-    history, message, success = [], "maximum iterations reached", False
-    R = Jac = dJ = None
-    J = H0 = float("nan")
-    for it in range(max_iter + 1):
-        try:
-            R, Jac, J, H0, dJ = multiple_residual_and_jacobian(hs, w, thrust, K, H_target,
-                                                               period_target)
-        except (RuntimeError, ValueError) as exc:
-            message = f"diverged: {exc}"
-            history.append(float("inf"))
-            break
-        norm = float(np.max(np.abs(R)))
-        history.append(norm)
-        if norm <= tol * scale:
-            success, message = True, "converged"
-            break
-        if it == max_iter:
-            break
-        w = w - np.linalg.lstsq(Jac, R, rcond=None)[0]
+
+    def evaluate(v, jacobian):
+        R, Jac, J, H0, dJ = multiple_residual_and_jacobian(hs, v, thrust, K, H_target,
+                                                           period_target)
+        return R, Jac, {"J": J, "H": H0, "dJ": dJ}
+
+    gn = gauss_newton(evaluate, w, thrust.size, max(1.0, np.max(np.abs(nodes))), tol, max_iter)
+    w, extra = gn["w"], gn["extra"]
     N = thrust.size * K
     Y = w[:N_Y * N].reshape(N, N_Y)
-    orbit = Orbit(Y[0].copy(), w[N_Y * N:].copy(), thrust.copy(), levels, J=float(J), H=float(H0),
-                  nodes=Y.copy(), nodes_per_arc=K)
-    return ShootingResult(success, message + f" (multiple shooting, {K} nodes per arc)", orbit,
-                          len(history) - 1, history[-1], history, 0, Jac, R, dJ, H_target)
+    orbit = Orbit(Y[0].copy(), w[N_Y * N:].copy(), thrust.copy(), levels, J=float(extra["J"]),
+                  H=float(extra["H"]), nodes=Y.copy(), nodes_per_arc=K)
+    return ShootingResult(gn["success"], gn["message"] + f" (multiple shooting, {K} nodes per arc)",
+                          orbit, len(gn["history"]) - 1, gn["history"][-1], gn["history"], 0,
+                          gn["jacobian"], gn["residual"], extra["dJ"], H_target)
