@@ -30,6 +30,7 @@ def _finish(plt, fig, ax, xlabel, ylabel, title, path) -> str:
 
 
 MACH_LABEL = "Mach number at peak altitude (γ = 0)"
+CROSSING_MARKERS = "osD^v<>p"
 
 
 def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
@@ -54,10 +55,9 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
     ax.plot(M, H, "--", color="tab:red", label="Hamiltonian H")
     if earth == "flat":
         ax.axhline(float(d["J_steady"][0]), color="0.5", lw=0.8, ls=":", label="steady cruise J_ss")
-    for c in cross:
-        ax.plot([c["peak_altitude_mach"]], [c["J"]], "ko", ms=6)
-        ax.annotate(f"M={c['peak_altitude_mach']:.2f}\n{c['verdict']}", (c["peak_altitude_mach"], c["J"]),
-                    textcoords="offset points", xytext=(6, -24), fontsize=7)
+    for i, c in enumerate(sorted(cross, key=lambda c: c["peak_altitude_mach"])):
+        ax.plot([c["peak_altitude_mach"]], [c["J"]], CROSSING_MARKERS[i % len(CROSSING_MARKERS)],
+                color="k", ms=6, label=f"H = J at M = {c['peak_altitude_mach']:.2f}: {c['verdict']}")
     name = "fig1_family.png" if earth == "flat" else "fig7_family.png"
     paths.append(_finish(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)", label, os.path.join(out_dir, name)))
     # H - J along the family: its zeros are the free-period orbits.
@@ -91,11 +91,12 @@ def family_figures(family_npz: str, summary_json: str, out_dir: str) -> list:
         fig, ax = plt.subplots(figsize=(6.6, 4.8))
         ax.plot(E, J, "-", color="tab:blue", label="periodic family")
         ax.plot(E[order], d["J_steady"][order], "-", color="0.4", label="steady cruise (same energy)")
-        for c in cross:
-            ax.plot([c["min_specific_energy_bar"] * F], [c["J"]], "ko", ms=6)
-            ax.annotate(f"M={c['peak_altitude_mach']:.2f}, {c['saving_percent']:.1f} %",
-                        (c["min_specific_energy_bar"] * F, c["J"]), textcoords="offset points",
-                        xytext=(6, 6), fontsize=7)
+        for i, c in enumerate(sorted(cross, key=lambda c: c["peak_altitude_mach"])):
+            # Crossings sit close together: a marker each, the numbers in the legend.
+            ax.plot([c["min_specific_energy_bar"] * F], [c["J"]],
+                    CROSSING_MARKERS[i % len(CROSSING_MARKERS)],
+                    color="k", ms=6, label=f"H = J at M = {c['peak_altitude_mach']:.2f}: "
+                                           f"{c['saving_percent']:.2f} % below steady")
         paths.append(_finish(plt, fig, ax, "minimum specific energy on the orbit (ft)", "J (lb/ft)",
                              "Fig. 8  Periodic vs steady-state, spherical Earth",
                              os.path.join(out_dir, "fig8_periodic_vs_steady.png")))
