@@ -71,6 +71,7 @@ def test_every_member_closes_and_conserves_H(flat_family, spherical_family):
     for _, run, summary, _ in (flat_family, spherical_family):
         assert summary["max_closure"] <= 1e-11
         assert summary["max_H_variation"] <= 1e-10
+        assert summary["min_H_CL_CL"] > 0          # Legendre-Clebsch along the family
         for b in summary["branches"]:
             assert b["cos_angle_tangent_vs_y_H"] > 1 - 1e-8    # first step along y_H
 

@@ -48,6 +48,7 @@ class Member:
     verdict: str | None = None
     switching_note: str = ""
     branch: int = 0
+    min_H_uu: float = float("nan")
 
     @property
     def switch_ranges(self) -> np.ndarray:
@@ -134,12 +135,15 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
     Hs = []
     ok = True
     violation = ""
+    min_Huu = np.inf
     for k in range(P):
         Y = sample_arc(hs, y, thrust[k], durations[k], samples_per_arc)
         t = np.linspace(0.0, durations[k], samples_per_arc)
         e_min = min(e_min, float(np.min(model.specific_energy_bar(Y[0], Y[1]))))
         m = Y.shape[1]
         Hs += list(np.asarray(hs.H.map(m)(Y, thrust[k])).ravel())
+        # The paper checks H_uu > 0 along the family (Sec. IV).
+        min_Huu = min(min_Huu, float(np.min(np.asarray(hs.H_uu.map(m)(Y, thrust[k])))))
         if P > 1:
             HT = np.asarray(hs.H_T.map(m)(Y)).ravel()[1:-1]
             wrong = HT > 0 if thrust[k] == T_hi else HT < 0
@@ -163,16 +167,17 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
     M_peak = float(np.polyval(np.polyfit(t[sl] - t[j], Y[1, sl], 4), r_peak - t[j]))
     Hs = np.array(Hs)
     return M_peak, e_min, float(np.ptp(Hs) / max(abs(np.mean(Hs)), 1e-300)), ok, float(
-        np.max(np.abs(y - y0))), violation
+        np.max(np.abs(y - y0))), violation, min_Huu
 
 
 def _member(hs, v, thrust, prop, J, index, s, its, step) -> Member:
     P = len(thrust)
     y0, durations, H = v[:N_Y], v[N_Y:N_Y + P], v[-1]
-    M_peak, e_min, H_var, ok, closure, violation = orbit_samples(hs, y0, durations, thrust)
+    M_peak, e_min, H_var, ok, closure, violation, min_Huu = orbit_samples(hs, y0, durations, thrust)
     ev = np.linalg.eigvals(monodromy_from_prop(hs, thrust, prop))
     return Member(index, s, float(H), float(J), float(durations.sum()), durations.copy(), y0.copy(),
-                  M_peak, e_min, ev, closure, H_var, ok, its, step, switching_note=violation)
+                  M_peak, e_min, ev, closure, H_var, ok, its, step, switching_note=violation,
+                  min_H_uu=min_Huu)
 
 
 def correct(hs, v_pred, t, thrust, settings: ContinuationSettings):
@@ -311,6 +316,9 @@ def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationS
             result.events.append(Event("unit_circle", m.index, m.peak_altitude_mach, m.H,
                                        describe_transition(prev_class, cls)))
             prev_class = cls
+        if m.min_H_uu <= 0 < prev_m.min_H_uu:
+            result.events.append(Event("legendre_clebsch", m.index, m.peak_altitude_mach, m.H,
+                                       f"H_CLCL reaches {m.min_H_uu:.3e} <= 0 on the orbit"))
         if (m.H - m.J) * (prev_m.H - prev_m.J) < 0:
             result.events.append(Event("H_equals_J", m.index, m.peak_altitude_mach, m.H,
                                        "H - J changes sign"))

@@ -307,6 +307,8 @@ def family_summary(run: dict) -> dict:
                        float(max(m.peak_altitude_mach for m in ms))],
         "max_closure": float(max(m.closure for m in ms)),
         "max_H_variation": float(max(m.H_variation for m in ms)),
+        "min_H_CL_CL": float(min(m.min_H_uu for m in ms)),
+        "legendre_clebsch_events": [e for e in run["events"] if e["kind"] == "legendre_clebsch"],
         "seconds": run["seconds"],
         "seconds_per_member": run["seconds"] / max(len(ms), 1),
     }
@@ -349,6 +351,7 @@ def family_arrays(run: dict) -> dict:
         "y0": np.array([m.y0 for m in ms]),
         "peak_altitude_mach": np.array([m.peak_altitude_mach for m in ms]),
         "min_energy_bar": np.array([m.min_energy_bar for m in ms]),
+        "min_H_CL_CL": np.array([m.min_H_uu for m in ms]),
         "J_steady": np.array([steady_J(run["hs"].model, m.min_energy_bar) for m in ms]),
         "eigenvalues_real": ev.real, "eigenvalues_imag": ev.imag,
         "closure": np.array([m.closure for m in ms]),
@@ -370,14 +373,15 @@ def family_csv(run: dict) -> str:
     P = len(run["members"][0].durations)
     w.writerow(["index", "s", "H", "J", "H_minus_J", "period"] + [f"arc{k}" for k in range(P)]
                + [f"switch{k}" for k in range(P - 1)]
-               + ["peak_altitude_mach", "min_energy_bar", "closure", "H_variation",
+               + ["peak_altitude_mach", "min_energy_bar", "min_H_CL_CL", "closure", "H_variation",
                   "newton_iterations"] + [f"eig{k}_{p}" for k in range(6) for p in ("re", "im")]
                + ["member_tests"])
     for m in run["members"]:
         w.writerow([m.index, f"{m.s:.10g}", f"{m.H:.15g}", f"{m.J:.15g}", f"{m.H - m.J:.6e}",
                     f"{m.period:.15g}"] + [f"{d:.15g}" for d in m.durations]
                    + [f"{v:.15g}" for v in m.switch_ranges]
-                   + [f"{m.peak_altitude_mach:.10g}", f"{m.min_energy_bar:.10g}", f"{m.closure:.3e}",
+                   + [f"{m.peak_altitude_mach:.10g}", f"{m.min_energy_bar:.10g}",
+                      f"{m.min_H_uu:.6g}", f"{m.closure:.3e}",
                       f"{m.H_variation:.3e}", m.newton_iterations]
                    + [f"{v:.12g}" for z in m.eigenvalues for v in (z.real, z.imag)]
                    + [m.verdict or ""])
