@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from problems import CruiseModel, steady_cruise
-from .analysis import diagnostics, hamiltonian_values, steady_reference
+from .analysis import diagnostics, steady_reference
 from .config import ConfigError, RunConfig
 from .mesh import OrbitGrid, PhaseMesh, interpolate_collocated
 from .nlp import Guess, NLPResult, PeriodicCollocationNLP
@@ -208,9 +208,6 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
         summary.setdefault("warnings", []).append(
             "free period over a spherical Earth: the infimum is at orbital speed (J -> 0); fix the "
             "period or bound the Mach number (see configs/spherical_direct.yaml)")
-    # The along-orbit values of the summary go into the stored file as well.
-    H, H_T, H_uu = hamiltonian_values(model, sol)
-    sol.along = {"H": H, "H_T": H_T, "H_CL_CL": H_uu, "lambda_M": sol.lam[1].copy()}
     if structure is not None:
         summary["structure"] = structure.as_summary(sol.durations if len(levels) == len(
             structure.levels) else None)
@@ -273,7 +270,9 @@ def _refine(model, grid, thrust, levels, cfg: RunConfig, result: NLPResult, stag
 
 
 def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg: RunConfig) -> dict:
+    """The summary of a run; also stores the along-orbit values of it in sol.along."""
     d = diagnostics(model, sol)
+    sol.along = {"H": d.H, "H_T": d.H_T, "H_CL_CL": d.H_uu, "lambda_M": sol.lam[1].copy()}
     ref = steady_reference(model, sol)
     lower = cfg.bounds.get("phase_duration", (1e-4, 0))[0]
     period_lo = cfg.bounds.get("period", (None, None))[0]
