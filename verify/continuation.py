@@ -20,10 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .flow import sample_arc
 from .hamiltonian import HamiltonianSystem, N_Y
 from .monodromy import compose_monodromy
 from .shooting import Orbit, residual_and_jacobian
+from .sufficiency import check_orbit
 
 
 @dataclass
@@ -120,44 +120,20 @@ def monodromy_from_prop(hs, thrust, prop) -> np.ndarray:
 
 
 def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc: int = 121):
-    """A sampled look at an orbit: peak-altitude Mach, min energy, H drift, switching law, closure.
+    """A sampled look at a member: peak-altitude Mach, min energy, and the verifier's own
+    orbit check (H drift, switching law, Legendre-Clebsch, closure by a DOP853 pass that is
+    not the corrector's).
 
-    The samples come from a state-only DOP853 pass, so the closure reported
-    for each member is checked by an integrator other than the corrector's.  The crest is refined by interpolating
-    gamma through the five samples around the highest one (error ~ h^5).
+    The crest is refined by interpolating gamma through the five samples of one arc
+    around the highest one (error ~ h^5).
     """
-    P = len(thrust)
-    model = hs.model
-    T_hi = float(np.max(thrust))
-    y = np.asarray(y0, float)
-    best = (-np.inf, None)
-    e_min = np.inf
-    Hs = []
-    ok = True
-    violation = ""
-    min_Huu = np.inf
-    for k in range(P):
-        Y = sample_arc(hs, y, thrust[k], durations[k], samples_per_arc)
-        t = np.linspace(0.0, durations[k], samples_per_arc)
-        e_min = min(e_min, float(np.min(model.specific_energy_bar(Y[0], Y[1]))))
-        m = Y.shape[1]
-        Hs += list(np.asarray(hs.H.map(m)(Y, thrust[k])).ravel())
-        # The paper checks H_uu > 0 along the family (Sec. IV).
-        min_Huu = min(min_Huu, float(np.min(np.asarray(hs.H_uu.map(m)(Y, thrust[k])))))
-        if P > 1:
-            HT = np.asarray(hs.H_T.map(m)(Y)).ravel()[1:-1]
-            wrong = HT > 0 if thrust[k] == T_hi else HT < 0
-            if np.any(wrong):
-                ok = False
-                i = int(np.argmax(np.abs(np.where(wrong, HT, 0.0))))
-                violation = (f"H_T = {HT[i]:+.2e} inside arc {k}, at {(i + 1) / (m - 1):.3f} "
-                             f"of its length")
-        j = int(np.argmax(Y[0]))
-        if Y[0, j] > best[0]:
-            best = (Y[0, j], (Y, t, j))
-        y = Y[:, -1]
-    Y, t, j = best[1]
-    lo = min(max(j - 2, 0), t.size - 5)
+    orbit = Orbit(np.asarray(y0, float), np.asarray(durations, float), np.asarray(thrust, float), [])
+    check = check_orbit(hs, orbit, samples_per_arc)
+    Y, t, arc = check.y, check.r, check.arc
+    e_min = float(np.min(hs.model.specific_energy_bar(Y[0], Y[1])))
+    j = int(np.argmax(Y[0]))
+    idx = np.nonzero(arc == arc[j])[0]
+    lo = min(max(j - 2, idx[0]), idx[-1] - 4)
     sl = slice(lo, lo + 5)
     # gamma is smooth across the crest: the root of its quartic interpolant.
     roots = np.roots(np.polyfit(t[sl] - t[j], Y[2, sl], 4))
@@ -165,9 +141,8 @@ def orbit_samples(hs: HamiltonianSystem, y0, durations, thrust, samples_per_arc:
     inside = real[(real >= t[sl][0]) & (real <= t[sl][-1])]
     r_peak = inside[np.argmin(np.abs(inside - t[j]))] if inside.size else t[j]
     M_peak = float(np.polyval(np.polyfit(t[sl] - t[j], Y[1, sl], 4), r_peak - t[j]))
-    Hs = np.array(Hs)
-    return M_peak, e_min, float(np.ptp(Hs) / max(abs(np.mean(Hs)), 1e-300)), ok, float(
-        np.max(np.abs(y - y0))), violation, min_Huu
+    return (M_peak, e_min, check.H_variation, check.sign_consistent, check.closure,
+            check.violation, check.min_H_uu)
 
 
 def _member(hs, v, thrust, prop, J, index, s, its, step) -> Member:

@@ -38,36 +38,6 @@ def _cvodes_variational(hs: HamiltonianSystem):
     return I
 
 
-def sample_arc(hs: HamiltonianSystem, y0, T: float, length: float, samples: int,
-               method: str = "dop853") -> np.ndarray:
-    """y at `samples` equally spaced ranges of an arc (ends included), by DOP853 or CVODES.
-
-    Returns
-    -------
-    ndarray, shape (6, samples)
-    """
-    if method == "dop853":
-        t = np.linspace(0.0, float(length), samples)
-        return integrate_arc(hs, y0, T, length, t_eval=t).samples[:N_Y]
-    cache = hs.__dict__.setdefault("_cvodes_samplers", {})
-    I = cache.get(samples)
-    if I is None:
-        import casadi as ca
-        y = ca.SX.sym("y", N_Y)
-        p = ca.SX.sym("p", 2)
-        grid = list(np.linspace(0.0, 1.0, samples)[1:])
-        I = ca.integrator("sampler", "cvodes", {"x": y, "p": p, "ode": p[1] * hs.rhs(y, p[0])},
-                          0.0, grid, {"abstol": CVODES_TOL, "reltol": CVODES_TOL,
-                                      "linear_multistep_method": "adams", "max_num_steps": 20000,
-                                      "disable_internal_warnings": True})
-        cache[samples] = I
-    try:
-        out = np.asarray(I(x0=np.asarray(y0, float), p=[float(T), float(length)])["xf"])
-    except RuntimeError as exc:
-        raise RuntimeError(f"arc integration failed: {exc}") from None
-    return np.hstack([np.asarray(y0, float)[:, None], out])
-
-
 @dataclass
 class ArcResult:
     """Flow of one arc.

@@ -52,6 +52,7 @@ class OrbitCheck:
     r: np.ndarray
     y: np.ndarray
     arc: np.ndarray
+    violation: str = ""
 
 
 def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
@@ -63,7 +64,7 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
     y = orbit.y0
     r0, Q = 0.0, 0.0
     rs, ys, arcs, Hs, Huu = [], [], [], [], []
-    missed, sign_ok, sw = [], True, []
+    missed, sign_ok, sw, violation = [], True, [], ""
     T_hi = float(np.max(orbit.thrust))
     for k in range(P):
         L = orbit.durations[k]
@@ -78,6 +79,9 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
         if P > 1 and np.any(bad):
             sign_ok = False
             missed += [float(r0 + t[1 + j]) for j in np.nonzero(np.diff(np.sign(inner)))[0]]
+            i = int(np.argmax(np.abs(np.where(bad, inner, 0.0))))
+            violation = (f"H_T = {inner[i]:+.2e} inside arc {k}, at {(i + 1) / (m - 1):.3f} "
+                         f"of its length")
         Hs += list(np.asarray(hs.H.map(m)(Y, orbit.thrust[k])).ravel())
         Huu += list(np.asarray(hs.H_uu.map(m)(Y, orbit.thrust[k])).ravel())
         rs.append(r0 + t)
@@ -95,7 +99,7 @@ def check_orbit(hs: HamiltonianSystem, orbit: Orbit, samples_per_arc: int = 400,
         switch_residual=float(max(sw + [abs(hs.switching(orbit.y0)) * float(np.ptp(orbit.thrust))
                                          if P > 1 else 0.0])),
         sign_consistent=sign_ok, missed_switches=missed, min_H_uu=float(np.min(Huu)),
-        r=np.concatenate(rs), y=np.hstack(ys), arc=np.concatenate(arcs))
+        r=np.concatenate(rs), y=np.hstack(ys), arc=np.concatenate(arcs), violation=violation)
 
 
 def period_sensitivity(shot: ShootingResult) -> float:
