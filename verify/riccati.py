@@ -21,6 +21,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+# P(0) counts as symmetric below this relative defect (observed: ~1e-12 for the
+# Lagrangian subspaces, ~0.1 for the others).
+SYMMETRY_TOL = 1e-6
+
 
 @dataclass
 class RiccatiCandidate:
@@ -70,7 +74,7 @@ class RiccatiCandidate:
 
     @property
     def symmetric(self) -> bool:
-        return self.P0 is not None and self.symmetry_defect < 1e-6
+        return self.P0 is not None and self.symmetry_defect < SYMMETRY_TOL
 
     def describe(self) -> str:
         ev = ", ".join(f"{z.real:.6g}{z.imag:+.3g}j" if abs(z.imag) > 0 else f"{z.real:.6g}"

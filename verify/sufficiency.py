@@ -35,7 +35,6 @@ CLOSURE_TOL = 1e-10        # DOP853 at rtol 1e-13 reproduces y(r_p) to ~1e-12
 H_TOL = 1e-10              # relative; H is conserved to the integration tolerance
 CIRCLE_TOL = 1e-6          # simple eigenvalues are accurate to ~1e-10 here
 DISTINCT_TOL = 1e-6
-SYMMETRY_TOL = 1e-6
 
 
 @dataclass
