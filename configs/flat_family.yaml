@@ -4,7 +4,7 @@
 # continuation, through the fold (cusp in J) near M = 2.5.
 name: flat_family
 start:
-  config: configs/flat_earth.yaml
+  config: flat_earth.yaml      # relative to this file
 continuation:
   direction: both
   step: 0.05

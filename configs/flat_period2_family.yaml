@@ -6,7 +6,7 @@
 # second null vector of the doubled orbit's shooting Jacobian, and continues it.
 name: flat_period2_family
 start:
-  period_doubling: runs/flat_family/family.npz
+  period_doubling: ../runs/flat_family/family.npz   # relative to this file: runs/ under the project root
   event: 0              # the first period-doubling point of that family
   epsilon: 0.01         # first step onto the new branch
 continuation:

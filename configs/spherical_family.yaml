@@ -4,7 +4,7 @@
 # precision, verified and stored under crossings/.
 name: spherical_family
 start:
-  config: configs/spherical_direct.yaml
+  config: spherical_direct.yaml   # relative to this file
   fix: period            # close the start orbit at its stored period (it has H != J)
 continuation:
   direction: both

@@ -63,6 +63,7 @@ class CruiseModel:
             raise ValueError(f"earth must be one of {EARTH_MODELS}, got {earth!r}")
         self.params = params if params is not None else VehicleParameters()
         self.earth = earth
+        self._fingerprint = None
         p = self.params
 
         h_bar, M, gamma = ca.SX.sym("h_bar"), ca.SX.sym("M"), ca.SX.sym("gamma")
@@ -75,7 +76,7 @@ class CruiseModel:
         rho = p.rho0 * ca.exp(-p.beta * p.F * h_bar)
         q = 0.5 * rho * (M * p.a) ** 2
         lift = C_L * q * p.S
-        drag = (p.C_D0 + p.K * C_L**2) * q * p.S
+        drag = self.drag_coefficient(C_L) * q * p.S
         cos_g, sin_g = ca.cos(gamma), ca.sin(gamma)
 
         h_dot = ca.tan(gamma)
@@ -105,6 +106,29 @@ class CruiseModel:
         self.legendre_clebsch = ca.Function("legendre_clebsch", [x, u, lam, T],
                                             [ca.hessian(H, u)[0]], ["x", "u", "lam", "T"],
                                             ["H_uu"])
+
+    def drag_coefficient(self, C_L):
+        """The drag polar C_D = C_D0 + K C_L**2 (-)."""
+        return self.params.C_D0 + self.params.K * C_L**2
+
+    @property
+    def fingerprint(self) -> str:
+        """sha256 of the serialized symbolic model (dynamics, cost and Hamiltonian).
+
+        Any change to the physics, a parameter value included, changes it;
+        a stored solution carries it so that it is never verified against a
+        model other than the one that produced it.
+        """
+        if self._fingerprint is None:
+            import hashlib
+            f = ca.Function("model", [self.x, self.u, self.T, self.lam], [self.f, self.ell, self.H])
+            self._fingerprint = hashlib.sha256(f.serialize().encode()).hexdigest()
+        return self._fingerprint
+
+    def identity(self) -> dict:
+        """What identifies this model in a stored result."""
+        return {"problem": "cruise", "earth": self.earth, "parameters": self.params.as_dict(),
+                "fingerprint": self.fingerprint, "casadi": ca.__version__}
 
     @property
     def thrust_levels(self) -> dict[str, float]:

@@ -42,6 +42,7 @@ def spherical_family(tmp_path_factory):
     return cfg, run, write_family(run, cfg, str(tmp / "out")), tmp / "out"
 
 
+@pytest.mark.slow
 def test_flat_family_passes_the_fold_near_mach_2_5(flat_family):
     _, run, summary, _ = flat_family
     assert any(2.4 < m < 2.6 for m in summary["folds"]), summary["folds"]
@@ -49,6 +50,7 @@ def test_flat_family_passes_the_fold_near_mach_2_5(flat_family):
     assert min(M) < 2.55 and M[0] > 3.0   # came back up in Mach after the fold
 
 
+@pytest.mark.slow
 def test_flat_crossings_include_the_direct_optimum(flat_family, flat_run):
     _, run, summary, _ = flat_family
     J_direct = flat_run[0].solution.J
@@ -59,14 +61,20 @@ def test_flat_crossings_include_the_direct_optimum(flat_family, flat_run):
     assert others, "the crossing near the cusp is reported too"
     near_cusp = others[0]
     # Measured: M = 2.5259, not_minimizing (descent direction of the direct second variation;
-    # its non-unity eigenvalues include a pair on the unit circle).
-    assert near_cusp["peak_altitude_mach"] == pytest.approx(2.525899, abs=1e-5)
-    assert near_cusp["J"] == pytest.approx(1.757961261211, rel=1e-9)
+    # its non-unity eigenvalues include a pair on the unit circle).  Pinned like the optimum
+    # (test_verify.py): J to 1e-10, the rest to 1e-9.
+    assert best["peak_altitude_mach"] == pytest.approx(6.383079754553892, rel=1e-9)
+    assert best["period"] == pytest.approx(2.1624112431398625, rel=1e-9)
+    assert near_cusp["peak_altitude_mach"] == pytest.approx(2.5258985289309006, rel=1e-9)
+    assert near_cusp["J"] == pytest.approx(1.7579612612114897, rel=1e-10)
+    assert near_cusp["period"] == pytest.approx(0.8743679577284602, rel=1e-9)
+    assert near_cusp["switch_ranges"] == pytest.approx([0.29284700895679333], rel=1e-9)
     assert near_cusp["verdict"] == "not_minimizing"
     assert any(abs(abs(complex(*z)) - 1) < 1e-6 and abs(complex(*z) - 1) > 1e-3
                for z in near_cusp["eigenvalues"])
 
 
+@pytest.mark.slow
 def test_every_member_closes_and_conserves_H(flat_family, spherical_family):
     for _, run, summary, _ in (flat_family, spherical_family):
         assert summary["max_closure"] <= 1e-11
@@ -76,6 +84,7 @@ def test_every_member_closes_and_conserves_H(flat_family, spherical_family):
             assert b["cos_angle_tangent_vs_y_H"] > 1 - 1e-8    # first step along y_H
 
 
+@pytest.mark.slow
 def test_spherical_family_crossings_and_verdicts(spherical_family):
     _, run, summary, _ = spherical_family
     cross = sorted(summary["crossings"], key=lambda c: c["peak_altitude_mach"])
@@ -84,11 +93,16 @@ def test_spherical_family_crossings_and_verdicts(spherical_family):
     high = [c for c in cross if 3.7 < c["peak_altitude_mach"] < 3.85]
     assert len(low) == 1 and len(high) == 1, [c["peak_altitude_mach"] for c in cross]
     low, high = low[0], high[0]
-    # Pinned to this code's verified values (the paper's are 2.58 and 3.77).
-    assert low["peak_altitude_mach"] == pytest.approx(2.576748, abs=1e-5)
-    assert high["peak_altitude_mach"] == pytest.approx(3.799132, abs=1e-5)
-    assert low["J"] == pytest.approx(1.746049490916, rel=1e-9)
-    assert high["J"] == pytest.approx(1.748743407303, rel=1e-9)
+    # Pinned to this code's verified values (the paper's are 2.58 and 3.77): J to 1e-10,
+    # the peak-altitude Mach, period and switch to 1e-9.
+    assert low["peak_altitude_mach"] == pytest.approx(2.5767475441802943, rel=1e-9)
+    assert high["peak_altitude_mach"] == pytest.approx(3.7991315645915726, rel=1e-9)
+    assert low["J"] == pytest.approx(1.7460494909155226, rel=1e-10)
+    assert high["J"] == pytest.approx(1.7487434073025054, rel=1e-10)
+    assert low["period"] == pytest.approx(1.0138456284393436, rel=1e-9)
+    assert high["period"] == pytest.approx(1.6703595339150867, rel=1e-9)
+    assert low["switch_ranges"] == pytest.approx([0.3379783239926785], rel=1e-9)
+    assert high["switch_ranges"] == pytest.approx([0.562011905726527], rel=1e-9)
     # M ~ 3.8: two non-unity eigenvalues on the unit circle.
     on_circle = [z for z in high["eigenvalues"]
                  if abs(abs(complex(*z)) - 1) < 1e-6 and abs(complex(*z) - 1) > 1e-3]
@@ -103,6 +117,7 @@ def test_spherical_family_crossings_and_verdicts(spherical_family):
     assert low["saving_percent"] == pytest.approx(4.1615, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_family_files_and_crossing_solutions_verify(flat_family, capsys):
     cfg, run, summary, out = flat_family
     for f in ("family.npz", "family.csv", "summary.json"):
@@ -139,6 +154,7 @@ def test_family_bad_input(tmp_path, capsys, data, key):
     assert len(err.splitlines()) == 1 and str(path) in err and key in err, err
 
 
+@pytest.mark.slow
 def test_family_figures_are_drawn_from_the_stored_files(flat_family, spherical_family, tmp_path):
     from verify.figures import family_figures
     for (_, _, _, out), expected in ((flat_family, {"fig1_family.png", "fig2_crossing.png",
@@ -151,6 +167,7 @@ def test_family_figures_are_drawn_from_the_stored_files(flat_family, spherical_f
         assert all(os.path.getsize(p) > 10000 for p in paths)
 
 
+@pytest.mark.slow
 def test_two_period_family_branches_off_at_period_doubling(flat_family, tmp_path):
     """Where a pair of eigenvalues passes through -1 the doubled orbit's Jacobian has a
     two-dimensional null space; the new branch is asymmetric and costs more than the

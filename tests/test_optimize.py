@@ -64,7 +64,8 @@ def test_stored_solution_round_trips(flat_run, tmp_path):
     np.testing.assert_array_equal(back.durations, sol.durations)
     assert back.J == sol.J and back.thrust_levels == ["max", "min"]
     with np.load(path, allow_pickle=False) as z:    # no pickles anywhere
-        assert int(z["format_version"]) == 1
+        assert int(z["format_version"]) == 2
+        assert json.loads(str(z["model_json"]))["fingerprint"] == model_of(sol).fingerprint
         ph0 = z["phase0_states"]
         assert ph0.shape[0] == 3 and z["phase0_range"].shape == (ph0.shape[1],)
 

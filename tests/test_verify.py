@@ -24,6 +24,38 @@ def test_flat_optimum_closes_to_machine_precision(flat_verification):
     assert r["conditions"]["first_order"]["H_variation"] <= 1e-11
 
 
+# The verified flat optimum, pinned to what this code gives (closure 4e-13).  Two shooting
+# routes (from the direct solution, and from the family's H = J crossing) agree on J to
+# 4e-15 and on the period and switch to 9e-12 (dr_p/dH = 1432 amplifies the 1e-14 in H),
+# so J is pinned to 1e-10 and the rest to 1e-9.
+FLAT_J = 1.7570834181366455
+FLAT_PERIOD = 2.1624112431202946
+FLAT_SWITCH = 0.7246842935925027
+FLAT_PEAK_MACH = 6.383079754553892
+
+
+def test_flat_optimum_headline_numbers_are_pinned(flat_verification, flat_system):
+    from verify.continuation import orbit_samples
+    r = flat_verification.report
+    assert r["J"] == pytest.approx(FLAT_J, rel=1e-10)
+    assert r["H"] == pytest.approx(FLAT_J, rel=1e-10)
+    assert r["period"] == pytest.approx(FLAT_PERIOD, rel=1e-9)
+    assert r["switch_ranges"] == pytest.approx([FLAT_SWITCH], rel=1e-9)
+    orbit = flat_verification.orbit
+    M_peak = orbit_samples(flat_system, orbit.y0, orbit.durations, orbit.thrust)[0]
+    assert M_peak == pytest.approx(FLAT_PEAK_MACH, rel=1e-9)
+
+
+def test_flat_direct_optimum_is_pinned_to_the_verified_one(flat_run):
+    """The 8x8 direct solution against the verified orbit: J to 1e-10 (measured 9e-15), the
+    period, switch and peak-altitude Mach to 1e-7 (measured 9e-9, 3e-9 and 7e-9)."""
+    s = flat_run[0].summary
+    assert s["J"] == pytest.approx(FLAT_J, rel=1e-10)
+    assert s["period"] == pytest.approx(FLAT_PERIOD, rel=1e-7)
+    assert s["phase_durations"][0] == pytest.approx(FLAT_SWITCH, rel=1e-7)
+    assert s["peak_altitude_mach"] == pytest.approx(FLAT_PEAK_MACH, rel=1e-7)
+
+
 def test_monodromy_invariants(flat_verification):
     r = flat_verification.report
     assert r["symplectic_defect"] <= 1e-10
@@ -162,6 +194,7 @@ def test_periodic_riccati_matches_scipy_care_for_constant_coefficients():
     assert np.max(np.abs(riccati_rhs(stable[0].P0, Hm))) < 1e-9
 
 
+@pytest.mark.slow
 def test_non_optimal_orbit_of_the_family_is_not_called_minimizing(flat_system, flat_shot):
     """An orbit of the same family with H != J fails transversality."""
     hs, orbit = flat_system, flat_shot.orbit
@@ -218,6 +251,7 @@ def test_verify_rejects_bad_files(flat_run, tmp_path, capsys):
         assert len(err.splitlines()) == 1 and str(path) in err and word in err, err
 
 
+@pytest.mark.slow
 def test_perturbed_input_is_reported_not_rubber_stamped(flat_run, tmp_path, capsys):
     """Costates flipped in sign.  Shooting either fails cleanly (exit 1), or converges to an
     extremal and verifies that orbit: here it finds the true optimum again, and the report
@@ -232,12 +266,21 @@ def test_perturbed_input_is_reported_not_rubber_stamped(flat_run, tmp_path, caps
     assert "Traceback" not in captured.err
     rep = json.loads((tmp_path / "v.json").read_text())
     assert code in (0, 1)
-    if code == 0:
+    if code == 1:
+        assert rep["converged"] is False and rep["verdict"] == "inconclusive"
+        assert "did not converge" in captured.err and "did not converge" in rep["reason"]
+    else:
+        assert rep["converged"] is True
         assert rep["direct_vs_indirect"]["costates"] > 1.0
         assert any("not the stored one" in w for w in rep["warnings"])
         assert "WARNING" in captured.out
+        # Whatever extremal it converged to, the verdict is about that orbit, and an
+        # orbit called minimizing must be the optimum itself.
+        assert rep["verdict"] in ("locally_minimizing", "not_minimizing", "inconclusive")
         if rep["verdict"] == "locally_minimizing":
             assert abs(rep["J"] - flat_run[0].solution.J) / rep["J"] < 1e-10
+        else:
+            assert rep["reason"]
 
 
 def test_fixed_period_solution_is_verified_at_its_period(tmp_path, capsys):
@@ -273,6 +316,7 @@ def test_multiple_shooting_reproduces_the_flat_optimum(flat_run, tmp_path, capsy
     assert abs(rep["J"] - flat_run[0].solution.J) / rep["J"] < 1e-8
 
 
+@pytest.mark.slow
 def test_unstable_subsonic_orbit_is_closed_by_multiple_shooting(tmp_path, capsys):
     """The cheaper M ~ 2 orbit of the 2-arc NLP (no Mach box) has monodromy eigenvalues
     ~1e8: one pass per arc cannot close it, nodes inside the arcs can.  Closed, it

@@ -10,11 +10,32 @@ from dataclasses import dataclass
 import numpy as np
 
 from problems import CruiseModel, VehicleParameters, flat_steady_cost, steady_cruise_at_energy
-from .solution import OrbitSolution
+from .solution import ModelIdentityError, OrbitSolution
 
 
-def model_of(sol: OrbitSolution) -> CruiseModel:
-    return CruiseModel(VehicleParameters(**sol.parameters), sol.earth)
+def rebuild_model(identity: dict, what: str) -> CruiseModel:
+    """The model a stored result was computed with; ModelIdentityError if this program
+    cannot rebuild exactly that model (its fingerprint differs)."""
+    if identity.get("problem") != "cruise":
+        raise ModelIdentityError(f"{what}: key 'model_json': problem {identity.get('problem')!r} "
+                                 "is not one this program can rebuild")
+    try:
+        model = CruiseModel(VehicleParameters(**identity["parameters"]), identity["earth"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelIdentityError(f"{what}: key 'model_json': cannot rebuild the model ({exc})") from None
+    if model.fingerprint != identity.get("fingerprint"):
+        note = ""
+        if identity.get("casadi") not in (None, __import__("casadi").__version__):
+            note = f"; it was written with CasADi {identity['casadi']}"
+        raise ModelIdentityError(
+            f"{what}: key 'model_json': the stored model (fingerprint "
+            f"{str(identity.get('fingerprint'))[:12]}) is not the model this program builds from "
+            f"its parameters (fingerprint {model.fingerprint[:12]}): the physics was changed{note}")
+    return model
+
+
+def model_of(sol: OrbitSolution, what: str = "solution") -> CruiseModel:
+    return rebuild_model(sol.model, what)
 
 
 def node_thrust(sol: OrbitSolution) -> np.ndarray:

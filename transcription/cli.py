@@ -1,29 +1,21 @@
 """`optimize CONFIG [--out DIR] [--no-plots]`: solve a periodic-cruise config.
 
 Exit codes: 0 optimal, 1 the solver failed (or the period collapsed), 2 bad
-input.  Files in DIR are replaced atomically; on failure only summary.json
-is written, and an earlier good solution.npz is kept.
+input (including an output location that cannot be written), 130 interrupted.
+Files in DIR are replaced atomically; on failure only summary.json is
+written, and an earlier good solution.npz is kept.
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 
+from . import interrupt
 from .cliutil import OneLineParser
 from .config import ConfigError, load_config
-from .solution import save_solution, write_atomic
-
-
-def _json_default(v):
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return str(v)
-
-
-def write_json(path: str, data: dict) -> None:
-    write_atomic(path, (json.dumps(data, indent=2, default=_json_default) + "\n").encode())
+from .output import (OutputError, check_output_dir, default_output_dir, describe_write_failure,
+                     write_json)
+from .solution import save_solution
 
 
 def format_summary(s: dict) -> str:
@@ -53,15 +45,24 @@ def format_summary(s: dict) -> str:
         lines.append(f"mesh refinement     {len(h)} passes: error {errors}, "
                      f"{h[-1]['n_points']} points ({state})")
     if s.get("degenerate_period"):
-        lines.append("WARNING: the period collapsed to its lower limit: this is chattering "
-                     "steady cruise, not an orbit")
+        lines.append("WARNING: the period collapsed: this is chattering steady cruise, not an "
+                     f"orbit ({'; '.join(s.get('degenerate_reasons', []))})")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
+    try:
+        with interrupt.recording():
+            return _main(argv)
+    except KeyboardInterrupt:
+        print("optimize: interrupted before the run started; nothing written", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     parser = OneLineParser(prog="optimize", description=__doc__.splitlines()[0])
     parser.add_argument("config", help="YAML run configuration")
-    parser.add_argument("--out", help="output directory (default runs/<config name>)")
+    parser.add_argument("--out", help="output directory (default runs/<config file name>)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--quiet", action="store_true", help="no Ipopt log")
     args = parser.parse_args(argv)
@@ -69,38 +70,53 @@ def main(argv=None) -> int:
         cfg = load_config(args.config)
         if args.quiet:
             cfg.solver["print_level"] = 0
-        out = args.out or os.path.join("runs", cfg.name)
-        from .run import solve  # CasADi is imported only once the input is known good
+        out = args.out or default_output_dir(args.config)
+        check_output_dir(out)
+    except ConfigError as exc:
+        print(f"optimize: error: {exc}", file=sys.stderr)
+        return 2
+    except OutputError as exc:
+        print(f"optimize: error: --out {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _run(cfg, out, plots=cfg.plots and not args.no_plots)
+    except KeyboardInterrupt:
+        print(f"optimize: interrupted; nothing new written to {out}", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"optimize: error: {describe_write_failure(exc)}", file=sys.stderr)
+        return 2
+
+
+def _run(cfg, out: str, plots: bool) -> int:
+    from .run import solve  # CasADi is imported only once the input is known good
+    try:
         result = solve(cfg)
     except ConfigError as exc:
         print(f"optimize: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("optimize: interrupted; nothing written", file=sys.stderr)
-        return 130
     except (RuntimeError, ValueError, ArithmeticError) as exc:
+        interrupt.check()
         # A numerical failure outside Ipopt's own status (e.g. in the guess): say so,
         # leave a failure summary and keep any earlier solution.
-        out = args.out or os.path.join("runs", cfg.name)
-        os.makedirs(out, exist_ok=True)
         write_json(os.path.join(out, "summary.json"), {"status": "error", "message": str(exc)})
         print(f"optimize: failed: {exc}", file=sys.stderr)
         return 1
     summary = result.summary
-    ok = summary["status"] == "optimal" and not summary["degenerate_period"]
-    if summary["status"] == "optimal" and summary["degenerate_period"]:
-        summary["status"] = "degenerate"
-    os.makedirs(out, exist_ok=True)
+    ok = summary["status"] == "optimal"
+    written = []
     if ok:
         save_solution(result.solution, os.path.join(out, "solution.npz"))
+        written.append("solution.npz")
     write_json(os.path.join(out, "summary.json"), summary)
+    written.append("summary.json")
     print()
     print(format_summary(summary))
-    if ok and cfg.plots and not args.no_plots:
+    if ok and plots:
         from .figures import orbit_figures
         paths = orbit_figures(result.solution, os.path.join(out, "figures"), cfg.name)
-        print(f"figures             {os.path.join(out, 'figures')} ({len(paths)} files)")
-    print(f"written             {out}/{'solution.npz, ' if ok else ''}summary.json")
+        written.append(f"figures/ ({len(paths)} files)")
+    print(f"written to          {out}: {', '.join(written)}")
     return 0 if ok else 1
 
 

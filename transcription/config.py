@@ -154,6 +154,11 @@ def check_pair(src, key, value):
     return (float(value[0]), float(value[1]))
 
 
+def resolve_path(base_dir: str, path: str) -> str:
+    """A path written in a config, relative to the config file's folder."""
+    return os.path.normpath(os.path.join(base_dir, os.path.expanduser(path)))
+
+
 def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> RunConfig:
     """Check a decoded YAML document and build a RunConfig."""
     src = source
@@ -272,8 +277,7 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
     if "from" in g:
         if not isinstance(g["from"], str) or not g["from"]:
             raise ConfigError(src, "guess.from", "a path to a stored solution.npz", g["from"])
-        # Relative to the working directory, like the --out of the run that wrote it.
-        guess.source = g["from"]
+        guess.source = resolve_path(base_dir, g["from"])
 
     s = check_mapping(src, "solver", data.get("solver"), set(_SOLVER_KEYS))
     solver = {}

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from problems import CruiseModel
+from .interrupt import check as check_interrupt
 from .mesh import OrbitGrid
 
 # Variable names that a config may bound, with their index in the state or control.
@@ -273,7 +274,12 @@ class PeriodicCollocationNLP:
         if guess.lam_x is not None and np.size(guess.lam_x) == z0.size:
             args["lam_x0"] = guess.lam_x
         t0 = time.perf_counter()
-        sol = self.solver(**args)
+        try:
+            sol = self.solver(**args)
+        except RuntimeError:
+            check_interrupt()
+            raise
+        check_interrupt()     # Ipopt turns Ctrl-C into User_Requested_Stop; stop the run too
         solve_seconds = time.perf_counter() - t0
         stats = self.solver.stats()
         z = np.asarray(sol["x"]).ravel()

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.polynomial import legendre as npleg
 
 from problems import CruiseModel
+from .interrupt import check as check_interrupt
 from .lgr import interpolation_matrix, lgr_nodes, state_points
 from .mesh import OrbitGrid, PhaseMesh
 
@@ -50,7 +51,9 @@ def _segment_integrator(model: CruiseModel, N: int, rtol: float):
     integration runs inside CasADi (a Python right-hand side cost 0.4 s per
     refinement pass).
     """
-    key = (id(model), N, rtol)
+    # Keyed on what the model computes, never on id(): ids are reused after garbage
+    # collection, which once handed a spherical model the flat model's integrator.
+    key = (model.fingerprint, N, rtol)
     if key not in _INTEGRATORS:
         x = ca.SX.sym("x", 3)
         tau = ca.SX.sym("tau")
@@ -83,6 +86,7 @@ def segment_errors(model: CruiseModel, grid: OrbitGrid, durations, X, U, thrust_
     durations = np.asarray(durations, float)
     errors = []
     for p, k0, N, frac, start in grid.segments():
+        check_interrupt()
         length = frac * durations[p]
         tau_c, _ = lgr_nodes(N)
         idx = [(k0 + j) % grid.n for j in range(N + 1)]

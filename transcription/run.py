@@ -192,8 +192,10 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
         earth=cfg.earth, parameters=cfg.parameters.as_dict(), thrust_levels=list(levels),
         thrust=np.asarray(thrust, float), durations=result.durations, meshes=list(grid.phases),
         X=result.X, U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
-        config_text=cfg.text)
+        config_text=cfg.text, model=model.identity())
     summary = make_summary(model, sol, result, cfg)
+    if summary["degenerate_period"] and summary["status"] in ("optimal", "acceptable"):
+        summary["status"] = "degenerate"
     if summary["vanishing_arcs"]:
         summary.setdefault("warnings", []).append(
             f"arcs {summary['vanishing_arcs']} shrank to the minimum phase duration: the orbit has "
@@ -253,7 +255,7 @@ def _refine(model, grid, thrust, levels, cfg: RunConfig, result: NLPResult, stag
         new_grid = OrbitGrid(phases)
         stored = OrbitSolution(cfg.earth, cfg.parameters.as_dict(), list(levels), thrust,
                                result.durations, list(grid.phases), result.X, result.U, result.lam,
-                               result.J)
+                               result.J, model=model.identity())
         guess = guess_from_solution(model, new_grid, levels, stored, new_grid.weights)
         nlp = PeriodicCollocationNLP(model, new_grid, thrust, cfg.bounds, dict(cfg.solver),
                                      warm_start=True)
@@ -269,6 +271,46 @@ def _refine(model, grid, thrust, levels, cfg: RunConfig, result: NLPResult, stag
     return result, grid, history, build
 
 
+# An orbit whose period is below this fraction of the system's shortest natural
+# period cannot move its states (they change by ~ period * |f|): it is chattering
+# steady cruise.  The flat optimum has period / natural period = 0.84, the
+# collapsed T_max = 45000 lb run 5e-4.
+MIN_PERIOD_RATIO = 1e-2
+# States that change by less than this (relative) over the period are frozen.
+MIN_STATE_EXCURSION = 1e-6
+
+
+def orbit_scale(model: CruiseModel, sol: OrbitSolution) -> dict:
+    """The natural period 2 pi / rho(df/dx) of the dynamics linearized at the orbit's mean
+    state, control and thrust, and each state's excursion ptp(x) / max(|x|, 1)."""
+    import casadi as ca
+    grid = sol.grid
+    w = grid.weights * grid.dtau_scale(sol.durations)
+    w = w / w.sum()
+    A = ca.Function("f_x", [model.x, model.u, model.T], [ca.jacobian(model.f, model.x)])
+    T_mean = float(np.asarray(sol.thrust)[grid.phase_index] @ w)
+    rho = float(np.max(np.abs(np.linalg.eigvals(np.array(A(sol.X @ w, sol.U @ w, T_mean))))))
+    excursion = np.ptp(sol.X, axis=1) / np.maximum(np.max(np.abs(sol.X), axis=1), 1.0)
+    return {"natural_period": 2 * np.pi / rho if rho > 0 else float("inf"),
+            "state_excursion": [float(v) for v in excursion]}
+
+
+def degenerate_reasons(sol: OrbitSolution, at_floor, scale: dict, period_lo) -> list:
+    """Why the solution is not an orbit (empty when it is one)."""
+    reasons = []
+    if np.all(at_floor):
+        reasons.append("every arc is at the minimum phase duration")
+    if period_lo is not None and sol.period <= period_lo * (1 + 1e-6):
+        reasons.append(f"the period is at its lower bound {period_lo:g}")
+    ratio = sol.period / scale["natural_period"]
+    if ratio < MIN_PERIOD_RATIO:
+        reasons.append(f"the period {sol.period:.3g} is {ratio:.1e} of the natural period "
+                       f"{scale['natural_period']:.3g} of the dynamics (below {MIN_PERIOD_RATIO:g})")
+    if max(scale["state_excursion"]) < MIN_STATE_EXCURSION:
+        reasons.append(f"no state moves by more than {MIN_STATE_EXCURSION:g} (relative) over the period")
+    return reasons
+
+
 def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg: RunConfig) -> dict:
     """The summary of a run; also stores the along-orbit values of it in sol.along."""
     d = diagnostics(model, sol)
@@ -280,9 +322,9 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
     period_hi = cfg.bounds.get("period", (None, None))[1]
     period_fixed = period_lo is not None and period_lo == period_hi
     at_floor = sol.durations <= lower * (1 + 1e-6)
-    degenerate = bool(np.all(at_floor)
-                      or (period_lo is not None and not period_fixed
-                          and sol.period <= period_lo * (1 + 1e-6)))
+    scale = orbit_scale(model, sol)
+    reasons = degenerate_reasons(sol, at_floor, scale, period_lo if not period_fixed else None)
+    degenerate = bool(reasons)
     vanishing = [int(k) for k in np.nonzero(at_floor)[0]] if not degenerate else []
     return {
         "status": sol.status,
@@ -309,6 +351,9 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
                           if not (period_fixed and b.startswith("period"))],
         "period_fixed": bool(period_fixed),
         "degenerate_period": degenerate,
+        "degenerate_reasons": reasons,
+        "natural_period": scale["natural_period"],
+        "state_excursion": scale["state_excursion"],
         "vanishing_arcs": vanishing,
         "iterations": sol.stats["iterations"],
         "solve_seconds": sol.stats["solve_seconds"],

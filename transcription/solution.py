@@ -10,20 +10,24 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .mesh import OrbitGrid, PhaseMesh
+from .output import write_atomic  # noqa: F401  (re-exported: the one atomic writer)
 
 FORMAT_NAME = "periodic-cruise-solution"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2     # 2: the model's identity (model_json) is stored
 
 
 class SolutionFileError(ValueError):
     """A file that is missing, unreadable, truncated, foreign or of another version."""
+
+
+class ModelIdentityError(ValueError):
+    """A stored result whose model cannot be rebuilt as it was (changed or unknown)."""
 
 
 @dataclass
@@ -59,6 +63,10 @@ class OrbitSolution:
     along : dict of ndarray, shape (n,) each
         Optional along-orbit values at the grid points (H, H_T, ...), stored
         as "along_<name>"; not needed to read the orbit back.
+    model : dict
+        The model's identity (problem, earth, parameters, fingerprint of the
+        symbolic model), from CruiseModel.identity(); checked when the model
+        is rebuilt from the file.
     """
 
     earth: str
@@ -75,6 +83,7 @@ class OrbitSolution:
     stats: dict = field(default_factory=dict)
     config_text: str = ""
     along: dict = field(default_factory=dict)
+    model: dict = field(default_factory=dict)
 
     @property
     def grid(self) -> OrbitGrid:
@@ -95,30 +104,16 @@ def _phase_slices(grid: OrbitGrid):
         k0 += ph.n_points
 
 
-def write_atomic(path: str, data: bytes) -> None:
-    """Write bytes to `path` through a temporary file and a rename."""
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def solution_arrays(sol: OrbitSolution) -> dict:
     """The arrays of the stored format."""
     grid = sol.grid
     r = grid.ranges(sol.durations)
     n = grid.n
+    if not sol.model.get("fingerprint"):
+        raise ValueError("a solution is stored only with its model's identity (sol.model)")
     arrays = {
         "format": np.array(FORMAT_NAME),
+        "model_json": np.array(json.dumps(sol.model, sort_keys=True)),
         "format_version": np.array(FORMAT_VERSION),
         "earth": np.array(sol.earth),
         "parameters_json": np.array(json.dumps(sol.parameters, sort_keys=True)),
@@ -187,6 +182,7 @@ def load_solution(path: str) -> OrbitSolution:
             stats=json.loads(str(data["stats_json"])), config_text=str(data["config_yaml"]),
             along={k[len("along_"):]: data[k] for k in data if k.startswith("along_")
                    and k != "along_range"},
+            model=json.loads(str(data["model_json"])),
         )
     except KeyError as exc:
         raise SolutionFileError(f"{path}: key {exc.args[0]!r} missing") from None

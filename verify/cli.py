@@ -3,20 +3,19 @@
 Shooting on the Hamiltonian system closes the orbit from the stored direct
 solution; then conditions (i)-(v) of the paper's Sec. II are tested.
 Exit codes: 0 the verification ran (whatever the verdict), 1 shooting did
-not converge, 2 bad input.
+not converge, 2 bad input (a file that cannot be read, a model that cannot be
+rebuilt exactly, a report that cannot be written), 130 interrupted.
 """
 from __future__ import annotations
 
 
-from transcription.cliutil import OneLineParser
-import json
 import os
 import sys
-import time
 
-import numpy as np
-
-from transcription.solution import SolutionFileError, load_solution, write_atomic
+from transcription import interrupt
+from transcription.cliutil import OneLineParser
+from transcription.output import OutputError, check_output_file, describe_write_failure, write_json
+from transcription.solution import SolutionFileError, load_solution
 
 
 def _fmt(v, spec=".3e"):
@@ -73,18 +72,16 @@ def format_table(rep: dict) -> str:
     return "\n".join(lines)
 
 
-def direct_nodes(sol, K: int) -> np.ndarray:
-    """y at K equally spaced nodes of every arc of a stored solution, shape (P*K, 6)."""
-    from transcription.mesh import interpolate_collocated
-    starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
-    r = np.concatenate([starts[k] + sol.durations[k] * np.arange(K) / K
-                        for k in range(len(sol.durations))])
-    X = sol.grid.interpolate(sol.X, sol.durations, r)
-    lam = interpolate_collocated(sol.grid, sol.lam, sol.durations, r)
-    return np.vstack([X, lam]).T
-
-
 def main(argv=None) -> int:
+    try:
+        with interrupt.recording():
+            return _main(argv)
+    except KeyboardInterrupt:
+        print("verify: interrupted before the run started; nothing written", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     parser = OneLineParser(prog="verify", description=__doc__.splitlines()[0])
     parser.add_argument("solution", help="a solution.npz written by optimize")
     parser.add_argument("--json", help="output file (default verification.json beside the solution)")
@@ -95,70 +92,48 @@ def main(argv=None) -> int:
                         help="verify as a free-period orbit (H = J) or at its stored period; "
                              "auto: fixed when the run that wrote it held the period")
     args = parser.parse_args(argv)
+    out = args.json or os.path.join(os.path.dirname(os.path.abspath(args.solution)), "verification.json")
     try:
         sol = load_solution(args.solution)
+        check_output_file(out)
     except SolutionFileError as exc:
         print(f"verify: error: {exc}", file=sys.stderr)
         return 2
-    if sol.earth not in ("flat", "spherical"):
-        print(f"verify: error: {args.solution}: key 'earth' is {sol.earth!r}, expected flat or spherical",
-              file=sys.stderr)
+    except OutputError as exc:
+        hint = "" if args.json else "; use --json FILE to write the report elsewhere"
+        print(f"verify: error: the report cannot be written: {exc}{hint}", file=sys.stderr)
         return 2
-    from transcription.analysis import model_of
-    from .compare import direct_vs_indirect
-    from .hamiltonian import HamiltonianSystem
-    from .shooting import shoot, shoot_multiple
-    from .sufficiency import verify_orbit
+    try:
+        return _run(sol, args, out)
+    except KeyboardInterrupt:
+        print("verify: interrupted; nothing written", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"verify: error: the report cannot be written: {describe_write_failure(exc)}"
+              + ("" if args.json else "; use --json FILE to write it elsewhere"), file=sys.stderr)
+        return 2
 
-    t0 = time.perf_counter()
+
+def _run(sol, args, out: str) -> int:
+    from transcription.solution import ModelIdentityError
+    from .api import verify_solution
     try:
-        hs = HamiltonianSystem(model_of(sol))
-    except (TypeError, ValueError) as exc:
-        print(f"verify: error: {args.solution}: key 'parameters_json': {exc}", file=sys.stderr)
+        ver = verify_solution(sol, nodes=args.nodes, period=args.period)
+    except ModelIdentityError as exc:
+        print(f"verify: error: {args.solution}: {exc}", file=sys.stderr)
         return 2
-    y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
-    fixed = args.period == "fixed" or (args.period == "auto" and bool(sol.stats.get("period_fixed")))
-    period_target = sol.period if fixed else None
-    shot = None
-    if args.nodes < 2:
-        shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels,
-                     period_target=period_target)
-    if shot is None or not shot.success:
-        # Strongly unstable orbits defeat one pass per arc: shoot from nodes inside the
-        # arcs, taken from the direct solution.
-        K = args.nodes if args.nodes >= 2 else 8
-        first = shot
-        shot = shoot_multiple(hs, direct_nodes(sol, K), sol.durations, sol.thrust,
-                              sol.thrust_levels, K=K, period_target=period_target)
-        if not shot.success and first is not None:
-            shot.message = f"single shooting: {first.message}; {shot.message}"
-    out = args.json or os.path.join(os.path.dirname(os.path.abspath(args.solution)), "verification.json")
-    if not shot.success:
-        rep = {"converged": False, "message": shot.message, "shooting_history": shot.history,
-               "verdict": "inconclusive", "reason": f"shooting did not converge: {shot.message}"}
-        write_atomic(out, (json.dumps(rep, indent=2) + "\n").encode())
-        print(f"verify: shooting did not converge ({shot.message}; residual {shot.residual_norm:.3e} "
-              f"after {shot.iterations} iterations)", file=sys.stderr)
-        return 1
-    try:
-        ver = verify_orbit(hs, shot, free_period=not fixed)
     except (RuntimeError, ValueError, ArithmeticError) as exc:
+        interrupt.check()
         print(f"verify: the tests failed numerically on the converged orbit: {exc}", file=sys.stderr)
         return 1
-    rep = ver.report
-    rep["period_mode"] = "fixed" if fixed else "free"
-    if fixed:
-        rep["reason"] += " (as a fixed-period orbit: H = J is not required)"
-    rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
-    d = rep["direct_vs_indirect"]
-    if d["states"] > 1e-3 or d["costates"] > 1e-1:
-        # Shooting may converge to another extremal than the one stored; say so.
-        rep.setdefault("warnings", []).append(
-            f"the verified orbit is not the stored one (relative differences: states "
-            f"{d['states']:.2e}, costates {d['costates']:.2e}); the verdict is about the verified orbit")
-    rep["seconds"] = time.perf_counter() - t0
+    rep = ver.to_dict()
     rep["solution"] = os.path.abspath(args.solution)
-    write_atomic(out, (json.dumps(rep, indent=2, default=float) + "\n").encode())
+    write_json(out, rep)
+    if not ver.converged:
+        print(f"verify: shooting did not converge ({rep['message']}; residual "
+              f"{rep['residual_norm']:.3e} after {rep['shooting_iterations']} iterations); "
+              f"written {out}", file=sys.stderr)
+        return 1
     print(format_table(rep))
     for w in rep.get("warnings", []):
         print(f"WARNING: {w}")

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from transcription.interrupt import check as check_interrupt
 from .hamiltonian import HamiltonianSystem, N_Y
 from .monodromy import compose_monodromy
 from .shooting import Orbit, residual_and_jacobian
@@ -49,6 +50,7 @@ class Member:
     switching_note: str = ""
     branch: int = 0
     min_H_uu: float = float("nan")
+    J_steady: float = float("nan")
 
     @property
     def switch_ranges(self) -> np.ndarray:
@@ -166,6 +168,7 @@ def correct(hs, v_pred, t, thrust, settings: ContinuationSettings):
         try:
             R, Jac, prop, J = _fixed_H_system(hs, v, thrust)
         except (RuntimeError, ValueError):
+            check_interrupt()
             return None, it, None, None, None
         F = np.append(R, t @ (v - v_pred))
         if not np.all(np.isfinite(F)):
@@ -263,6 +266,7 @@ def continue_family(hs: HamiltonianSystem, start: Orbit, settings: ContinuationS
     prev_v, prev_class = v, eigen_class(members[0].eigenvalues)
     direction_t = t
     while len(members) < settings.max_members:
+        check_interrupt()
         v_pred = prev_v + ds * direction_t
         new, its, Jac_new, prop_new, J_new = correct(hs, v_pred, direction_t, thrust, settings)
         if new is None:

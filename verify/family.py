@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from transcription.config import ConfigError, check_mapping, check_number, check_pair, read_yaml
+from transcription.config import (ConfigError, check_mapping, check_number, check_pair, read_yaml,
+                                  resolve_path)
 from transcription.solution import SolutionFileError, load_solution, save_solution, write_atomic
 from .continuation import (ContinuationSettings, Member, _fixed_H_system, continue_family,
                            orbit_samples)
@@ -64,9 +65,12 @@ def load_family_config(path: str) -> FamilyConfig:
                           "start.period_doubling", start)
     pd_event = check_number(src, "start.event", start.get("event", 0), nonneg=True, integer=True)
     pd_eps = check_number(src, "start.epsilon", start.get("epsilon", 0.01), positive=True)
+    base = os.path.dirname(os.path.abspath(path))
     for k in ("solution", "config", "period_doubling"):
-        if k in start and (not isinstance(start[k], str) or not start[k]):
-            raise ConfigError(src, f"start.{k}", "a path", start[k])
+        if k in start:
+            if not isinstance(start[k], str) or not start[k]:
+                raise ConfigError(src, f"start.{k}", "a path", start[k])
+            start[k] = resolve_path(base, start[k])
     start_H = check_number(src, "start.H", start["H"]) if start.get("H") is not None else None
     fix = start.get("fix", "H" if start_H is not None else "H_equals_J")
     if fix not in ("H_equals_J", "H", "period"):
@@ -102,6 +106,10 @@ def load_family_config(path: str) -> FamilyConfig:
     plots = out.get("plots", True)
     if not isinstance(plots, bool):
         raise ConfigError(src, "output.plots", "true or false", plots)
+    for k in ("solution", "config", "period_doubling"):
+        if k in start and not os.path.isfile(start[k]):
+            raise ConfigError(src, f"start.{k}", "an existing file (relative paths are relative "
+                              "to the config's folder)", start[k])
     return FamilyConfig(name, path, start.get("solution"), start.get("config"), start_H,
                         DIRECTIONS[direction], st, tests, crossings, plots, text, fix, integrator,
                         start.get("period_doubling"), pd_event, pd_eps)
@@ -109,7 +117,8 @@ def load_family_config(path: str) -> FamilyConfig:
 
 def period_doubling_start(cfg: FamilyConfig, log=print):
     """The first two-period orbit next to a period-doubling point of a stored family."""
-    from problems import CruiseModel, VehicleParameters
+    from transcription.analysis import rebuild_model
+    from transcription.solution import ModelIdentityError
     from .bifurcation import locate_period_doubling, switch_to_two_period
     path = cfg.period_doubling
     try:
@@ -128,7 +137,14 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
     e = events[cfg.pd_event]
     key = list(zip(fam["branch"].tolist(), fam["index"].tolist()))
     a, b = key.index((e["branch"], e["index"] - 1)), key.index((e["branch"], e["index"]))
-    model = CruiseModel(VehicleParameters(**json.loads(str(fam["parameters_json"]))), str(fam["earth"]))
+    if "model_json" not in fam:
+        raise ConfigError(cfg.path, "start.period_doubling", "a family.npz that records its model "
+                          "(written by this version of family)", path)
+    try:
+        model = rebuild_model(json.loads(str(fam["model_json"])), path)
+    except ModelIdentityError as exc:
+        raise ConfigError(cfg.path, "start.period_doubling", "a family of a model this program "
+                          "builds", str(exc)) from None
     hs = HamiltonianSystem(model)
     hs.integrator = cfg.integrator
     thrust = np.asarray(fam["thrust"], float)
@@ -148,10 +164,14 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
 def start_orbit(cfg: FamilyConfig, log=print):
     """The start orbit (shot to H = J, or to start.H) and its Hamiltonian system."""
     from transcription.analysis import model_of
+    from transcription.solution import ModelIdentityError
     if cfg.start_config:
         from transcription.config import load_config
         from transcription.run import solve
-        run_cfg = load_config(cfg.start_config)
+        try:
+            run_cfg = load_config(cfg.start_config)
+        except ConfigError as exc:
+            raise ConfigError(cfg.path, "start.config", "a valid run config", str(exc)) from None
         run_cfg.solver["print_level"] = 0
         res = solve(run_cfg)
         if res.summary["status"] != "optimal":
@@ -163,7 +183,11 @@ def start_orbit(cfg: FamilyConfig, log=print):
             sol = load_solution(cfg.start_solution)
         except SolutionFileError as exc:
             raise ConfigError(cfg.path, "start.solution", "a readable stored solution", str(exc)) from None
-    hs = HamiltonianSystem(model_of(sol))
+    try:
+        hs = HamiltonianSystem(model_of(sol, cfg.start_solution or cfg.start_config))
+    except ModelIdentityError as exc:
+        raise ConfigError(cfg.path, "start.solution", "a solution of a model this program builds",
+                          str(exc)) from None
     hs.integrator = cfg.integrator
     y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
     # The start orbit is closed as asked: free period (H = J), at a given H, or at the
@@ -215,6 +239,13 @@ def steady_J(model, min_energy_bar: float) -> float:
     return steady_cruise_at_energy(model, min_energy_bar).J
 
 
+def member_steady_J(model, m: Member) -> float:
+    """steady_J of a member, computed once (a family is stored every few members)."""
+    if not np.isfinite(m.J_steady):
+        m.J_steady = steady_J(model, m.min_energy_bar)
+    return m.J_steady
+
+
 def locate_crossing(hs: HamiltonianSystem, a: Member, b: Member, thrust, levels):
     """Free-period shooting (H = J) from the orbit interpolated between two members."""
     fa, fb = a.H - a.J, b.H - b.J
@@ -224,78 +255,133 @@ def locate_crossing(hs: HamiltonianSystem, a: Member, b: Member, thrust, levels)
     return shoot(hs, y0, d, thrust, levels)
 
 
-def run_family(cfg: FamilyConfig, log=print) -> dict:
-    t0 = time.perf_counter()
-    first_step = None
+def _family_start(cfg: FamilyConfig, log):
+    """(hs, start orbit, start solution, first-step direction, branch directions)."""
     if cfg.period_doubling:
         hs, orbit, sol, first_step = period_doubling_start(cfg, log)
-        directions = (1,)        # away from the bifurcation, along the new branch
-    else:
-        hs, orbit, sol = start_orbit(cfg, log)
-        directions = cfg.directions
-    thrust = np.asarray(orbit.thrust, float)
-    branches = []
-    for direction in directions:
-        st = ContinuationSettings(**{**cfg.settings.__dict__, "direction": direction})
+        return hs, orbit, sol, first_step, (1,)      # away from the bifurcation, on the new branch
+    hs, orbit, sol = start_orbit(cfg, log)
+    return hs, orbit, sol, None, cfg.directions
 
-        def progress(m, direction=direction):
-            log(f"[{'+' if direction > 0 else '-'}] {m.index:4d}  M {m.peak_altitude_mach:8.5f}  "
-                f"H {m.H:.10f}  J {m.J:.10f}  H-J {m.H - m.J:+.3e}  r_p {m.period:.6f}  "
-                f"step {m.step:.3g}  newton {m.newton_iterations}")
-        fam = continue_family(hs, orbit, st, progress, initial_direction=first_step)
-        for m in fam.members:
-            m.branch = int(direction)
-        branches.append((direction, fam))
-    # One list of members ordered along the family: the decreasing branch reversed.
+
+def _member_line(direction: int, m: Member) -> str:
+    return (f"[{'+' if direction > 0 else '-'}] {m.index:4d}  M {m.peak_altitude_mach:8.5f}  "
+            f"H {m.H:.10f}  J {m.J:.10f}  H-J {m.H - m.J:+.3e}  r_p {m.period:.6f}  "
+            f"step {m.step:.3g}  newton {m.newton_iterations}")
+
+
+def _assemble(state: dict) -> dict:
+    """The run so far: one list of members ordered along the family (the decreasing
+    branch reversed, then the increasing one), events and branch stops."""
     members, events, stops = [], [], []
-    for direction, fam in branches:
-        ms = fam.members if direction > 0 else fam.members[::-1]
+    for direction, traced, fam in state["branches"]:
+        ms = traced if direction > 0 else traced[::-1]
         if direction > 0 and members:
             ms = ms[1:]                 # the start orbit is already in the list
         members += ms
-        events += [dict(e.as_dict(), branch=int(direction)) for e in fam.events]
-        stops.append({"branch": int(direction), "reason": fam.stop_reason,
-                      **fam.tangent_check})
-    # H = J crossings: sign changes of H - J between neighbours, and the start if it is one.
-    crossings = []
+        if fam is not None:
+            events += [dict(e.as_dict(), branch=int(direction)) for e in fam.events]
+            stops.append({"branch": int(direction), "reason": fam.stop_reason, **fam.tangent_check})
+        else:
+            stops.append({"branch": int(direction), "reason": "not finished"})
+    return {"hs": state.get("hs"), "members": members, "events": events, "stops": stops,
+            "thrust": state.get("thrust"), "crossings": list(state["crossings"]),
+            "failed_crossings": list(state["failed_crossings"]),
+            "start_solution": state.get("start_solution"), "complete": state["complete"],
+            "seconds": time.perf_counter() - state["t0"]}
+
+
+def _trace_branches(cfg: FamilyConfig, state: dict, orbit, first_step, directions, log,
+                    checkpoint, every: int) -> None:
+    hs = state["hs"]
+    for direction in directions:
+        st = ContinuationSettings(**{**cfg.settings.__dict__, "direction": direction})
+        traced = []
+        state["branches"].append((direction, traced, None))
+
+        def progress(m, direction=direction, traced=traced):
+            m.branch = int(direction)
+            traced.append(m)
+            log(_member_line(direction, m))
+            if checkpoint is not None and len(traced) % every == 0:
+                checkpoint(_assemble(state))
+        fam = continue_family(hs, orbit, st, progress, initial_direction=first_step)
+        state["branches"][-1] = (direction, traced, fam)
+
+
+def crossing_pairs(members: list) -> list:
+    """Neighbours between which H - J changes sign, and the start if it is a crossing."""
     f = np.array([m.H - m.J for m in members])
     pairs = [(i, i + 1) for i in range(len(members) - 1) if f[i] * f[i + 1] < 0]
     start_idx = [i for i, m in enumerate(members) if m.index == 0][0]
     if abs(f[start_idx]) < 1e-9 * abs(members[start_idx].J):
         pairs = [(i, j) for i, j in pairs if start_idx not in (i, j)] + [(start_idx, start_idx)]
-    failed = []
-    if cfg.crossings:
-        for i, j in sorted(pairs):
-            shot = locate_crossing(hs, members[i], members[j], thrust, orbit.thrust_levels)
-            if not shot.success:
-                failed.append({"between_members": [i, j], "message": shot.message})
-                log(f"H = J crossing between members {i} and {j} did not converge: {shot.message}")
-                continue
-            if any(np.allclose(shot.orbit.y0, c.orbit.y0, rtol=1e-8, atol=1e-10) for c in crossings):
-                continue
-            ver = verify_orbit(hs, shot)
-            M_peak, e_min, *_ = orbit_samples(hs, shot.orbit.y0, shot.orbit.durations, thrust)
-            crossings.append(Crossing(len(crossings), shot.orbit, ver.report, (i, j), M_peak, e_min,
-                                      steady_J(hs.model, e_min)))
-            log(f"H = J crossing {len(crossings) - 1}: M {M_peak:.5f}  J {shot.orbit.J:.12f}  "
-                f"verdict {ver.report['verdict']} ({ver.report['reason']})")
-    if cfg.tests == "full":
-        # Members with H != J are not extremals of the free-period problem, so they
-        # get no verdict: only the Legendre-Clebsch and second-order conditions
-        # (ii)-(v), as tests of the orbit, with the ones that fail named.
-        for m in members:
-            closed = shoot(hs, m.y0, m.durations, thrust, orbit.thrust_levels, H_target=m.H)
-            rep = verify_orbit(hs, closed, free_period=False, direct_check=False).report
-            failed = [k for k, v in rep["conditions"].items() if k != "first_order" and not v["pass"]]
-            m.verdict = "second-order tests pass" if not failed else "fail: " + " ".join(failed)
-    return {"hs": hs, "members": members, "events": events, "stops": stops, "thrust": thrust,
-            "crossings": crossings, "failed_crossings": failed, "start_solution": sol,
-            "seconds": time.perf_counter() - t0}
+    return sorted(pairs)
+
+
+def _find_crossings(state: dict, members: list, levels, log) -> None:
+    hs, thrust = state["hs"], state["thrust"]
+    crossings = state["crossings"]
+    for i, j in crossing_pairs(members):
+        shot = locate_crossing(hs, members[i], members[j], thrust, levels)
+        if not shot.success:
+            state["failed_crossings"].append({"between_members": [i, j], "message": shot.message})
+            log(f"H = J crossing between members {i} and {j} did not converge: {shot.message}")
+            continue
+        if any(np.allclose(shot.orbit.y0, c.orbit.y0, rtol=1e-8, atol=1e-10) for c in crossings):
+            continue
+        ver = verify_orbit(hs, shot)
+        M_peak, e_min, *_ = orbit_samples(hs, shot.orbit.y0, shot.orbit.durations, thrust)
+        crossings.append(Crossing(len(crossings), shot.orbit, ver.report, (i, j), M_peak, e_min,
+                                  steady_J(hs.model, e_min)))
+        log(f"H = J crossing {len(crossings) - 1}: M {M_peak:.5f}  J {shot.orbit.J:.12f}  "
+            f"verdict {ver.report['verdict']} ({ver.report['reason']})")
+
+
+def _test_members(hs, members: list, thrust, levels) -> None:
+    """tests: full.  Members with H != J are not extremals of the free-period problem, so
+    they get no verdict: only the Legendre-Clebsch and second-order conditions (ii)-(v),
+    as tests of the orbit, with the ones that fail named."""
+    for m in members:
+        closed = shoot(hs, m.y0, m.durations, thrust, levels, H_target=m.H)
+        rep = verify_orbit(hs, closed, free_period=False, direct_check=False).report
+        failing = [k for k, v in rep["conditions"].items() if k != "first_order" and not v["pass"]]
+        m.verdict = "second-order tests pass" if not failing else "fail: " + " ".join(failing)
+
+
+def run_family(cfg: FamilyConfig, log=print, checkpoint=None, every: int = 10) -> dict:
+    """Trace the family of a config, locate and verify its H = J orbits.
+
+    checkpoint(run) is called with the run so far every `every` members (to store it);
+    a KeyboardInterrupt leaves run_family with the run so far as its `partial`
+    attribute (None before the first member), so that nothing traced is lost.
+    """
+    state = {"t0": time.perf_counter(), "branches": [], "crossings": [], "failed_crossings": [],
+             "complete": False}
+    try:
+        hs, orbit, sol, first_step, directions = _family_start(cfg, log)
+        state.update(hs=hs, thrust=np.asarray(orbit.thrust, float), start_solution=sol)
+        _trace_branches(cfg, state, orbit, first_step, directions, log, checkpoint, every)
+        members = _assemble(state)["members"]
+        if checkpoint is not None:
+            checkpoint(_assemble(state))
+        if cfg.crossings:
+            _find_crossings(state, members, orbit.thrust_levels, log)
+        if cfg.tests == "full":
+            _test_members(hs, members, state["thrust"], orbit.thrust_levels)
+        state["complete"] = True
+        return _assemble(state)
+    except BaseException as exc:
+        if isinstance(exc, (KeyboardInterrupt, RuntimeError, ValueError, ArithmeticError)):
+            run = _assemble(state)
+            exc.partial = run if run["members"] else None
+        raise
 
 
 def family_summary(run: dict) -> dict:
     ms = run["members"]
     return {
+        "complete": bool(run.get("complete", True)),
         "members": len(ms),
         "crossings": [c.as_dict() for c in run["crossings"]],
         "failed_crossings": run["failed_crossings"],
@@ -352,7 +438,7 @@ def family_arrays(run: dict) -> dict:
         "peak_altitude_mach": np.array([m.peak_altitude_mach for m in ms]),
         "min_energy_bar": np.array([m.min_energy_bar for m in ms]),
         "min_H_CL_CL": np.array([m.min_H_uu for m in ms]),
-        "J_steady": np.array([steady_J(run["hs"].model, m.min_energy_bar) for m in ms]),
+        "J_steady": np.array([member_steady_J(run["hs"].model, m) for m in ms]),
         "eigenvalues_real": ev.real, "eigenvalues_imag": ev.imag,
         "closure": np.array([m.closure for m in ms]),
         "H_variation": np.array([m.H_variation for m in ms]),
@@ -360,6 +446,7 @@ def family_arrays(run: dict) -> dict:
         "member_tests": np.array([m.verdict or "" for m in ms]),
         "events_json": np.array(json.dumps(run["events"])),
         "earth": np.array(run["hs"].model.earth),
+        "model_json": np.array(json.dumps(run["hs"].model.identity(), sort_keys=True)),
         "parameters_json": np.array(json.dumps(run["hs"].model.params.as_dict())),
         "crossing_mach": np.array([c.peak_altitude_mach for c in run["crossings"]]),
         "crossing_J": np.array([c.orbit.J for c in run["crossings"]]),

@@ -1,41 +1,100 @@
 """`family CONFIG [--out DIR]`: trace a family of periodic extremals and verify its H = J orbits.
 
-Exit codes: 0 the family was traced, 1 the start orbit could not be closed,
-2 bad input.
+Exit codes: 0 the family was traced, 1 the start orbit could not be closed (or
+the run failed numerically), 2 bad input (including an output location that
+cannot be written), 130 interrupted.  The members are stored every few members
+while they are traced, so a failure or Ctrl-C keeps what was traced.
 """
 from __future__ import annotations
 
-
-from transcription.cliutil import OneLineParser
 import os
 import sys
 
+from transcription import interrupt
+from transcription.cliutil import OneLineParser
+from transcription.output import (OutputError, check_output_dir, default_output_dir,
+                                  describe_write_failure)
+
+CHECKPOINT_EVERY = 10      # members between two stores of the family so far
+
+
+def _keep_partial(exc, cfg, out, write_family) -> str:
+    """Store the run carried by an exception; say what was kept."""
+    partial = getattr(exc, "partial", None)
+    if not partial:
+        return "nothing traced yet, nothing written"
+    write_family(partial, cfg, out)
+    return (f"kept {len(partial['members'])} members in {out}/family.npz, family.csv and "
+            "summary.json (complete: false)")
+
 
 def main(argv=None) -> int:
+    try:
+        with interrupt.recording():
+            return _main(argv)
+    except KeyboardInterrupt:
+        print("family: interrupted before the run started; nothing written", file=sys.stderr)
+        return 130
+
+
+def _main(argv) -> int:
     parser = OneLineParser(prog="family", description=__doc__.splitlines()[0])
     parser.add_argument("config", help="YAML family configuration")
-    parser.add_argument("--out", help="output directory (default runs/<config name>)")
+    parser.add_argument("--out", help="output directory (default runs/<config file name>)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--quiet", action="store_true", help="no line per member")
     args = parser.parse_args(argv)
     from transcription.config import ConfigError
-    from .family import load_family_config, run_family, write_family
+    from .family import load_family_config
     try:
         cfg = load_family_config(args.config)
-        out = args.out or os.path.join("runs", cfg.name)
-        log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
-        run = run_family(cfg, log)
+        out = args.out or default_output_dir(args.config)
+        check_output_dir(out)
     except ConfigError as exc:
         print(f"family: error: {exc}", file=sys.stderr)
         return 2
-    except (RuntimeError, ValueError, ArithmeticError) as exc:
-        # Numerical failure of the start orbit or the branch switch: a message, not a traceback.
-        print(f"family: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("family: interrupted; nothing written", file=sys.stderr)
+    except OutputError as exc:
+        print(f"family: error: --out {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _run(cfg, out, args)
+    except OSError as exc:
+        print(f"family: error: {describe_write_failure(exc)}", file=sys.stderr)
+        return 2
+
+
+def _run(cfg, out: str, args) -> int:
+    from transcription.config import ConfigError
+    from .family import run_family, write_family
+    log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    try:
+        run = run_family(cfg, log, checkpoint=lambda part: write_family(part, cfg, out),
+                         every=CHECKPOINT_EVERY)
+    except ConfigError as exc:
+        print(f"family: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        print(f"family: interrupted; {_keep_partial(exc, cfg, out, write_family)}", file=sys.stderr)
         return 130
-    summary = write_family(run, cfg, out)
+    except (RuntimeError, ValueError, ArithmeticError) as exc:
+        interrupt.check()
+        # Numerical failure of the start orbit or the branch switch: a message, not a traceback.
+        print(f"family: {exc}; {_keep_partial(exc, cfg, out, write_family)}", file=sys.stderr)
+        return 1
+    try:
+        summary = write_family(run, cfg, out)
+    except KeyboardInterrupt:
+        print(f"family: interrupted while writing {out}; the files there are the last complete "
+              "ones", file=sys.stderr)
+        return 130
+    _print_summary(summary)
+    if cfg.plots and not args.no_plots:
+        _figures(summary, out)
+    print(f"written to {out}: family.npz, family.csv, summary.json, crossings/")
+    return 0
+
+
+def _print_summary(summary: dict) -> None:
     print(f"\n{summary['members']} members, peak-altitude Mach {summary['mach_range'][0]:.4f} .. "
           f"{summary['mach_range'][1]:.4f}, {summary['seconds']:.2f} s "
           f"({summary['seconds_per_member'] * 1e3:.0f} ms per member); max closure "
@@ -48,18 +107,18 @@ def main(argv=None) -> int:
     for c in summary["crossings"]:
         print(f"H = J at M = {c['peak_altitude_mach']:.5f}: J = {c['J']:.12f}, saving "
               f"{c['saving_percent']:.3f} %, verdict {c['verdict']} ({c['reason']})")
-    if cfg.plots and not args.no_plots:
-        from transcription.figures import figures_from_file
-        from .figures import family_figures
-        paths = family_figures(os.path.join(out, "family.npz"), os.path.join(out, "summary.json"),
-                               os.path.join(out, "figures"))
-        for c in summary["crossings"]:
-            d = os.path.dirname(c["solution"])
-            paths += figures_from_file(c["solution"], os.path.join(d, "figures"),
-                                       f"H = J at M = {c['peak_altitude_mach']:.2f}")
-        print(f"figures: {len(paths)} files under {out}")
-    print(f"written {out}/family.npz, family.csv, summary.json, crossings/")
-    return 0
+
+
+def _figures(summary: dict, out: str) -> None:
+    from transcription.figures import figures_from_file
+    from .figures import family_figures
+    paths = family_figures(os.path.join(out, "family.npz"), os.path.join(out, "summary.json"),
+                           os.path.join(out, "figures"))
+    for c in summary["crossings"]:
+        d = os.path.dirname(c["solution"])
+        paths += figures_from_file(c["solution"], os.path.join(d, "figures"),
+                                   f"H = J at M = {c['peak_altitude_mach']:.2f}")
+    print(f"figures: {len(paths)} files under {out}")
 
 
 if __name__ == "__main__":

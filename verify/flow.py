@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from transcription.interrupt import check as check_interrupt
 from .hamiltonian import HamiltonianSystem, N_Y
 
 DEFAULT_RTOL = 3e-14
@@ -73,6 +74,7 @@ def _wrap(fun, T):
     Tv = float(T)
 
     def rhs(_r, z):
+        check_interrupt()
         return np.asarray(call([z, Tv])[0]).ravel()
 
     return rhs
@@ -87,6 +89,7 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
     set) for a plain variational pass, and DOP853 whenever samples or dense
     output are asked for.
     """
+    check_interrupt()
     y0 = np.asarray(y0, dtype=float)
     if method is None:
         wants_cvodes = getattr(hs, "integrator", "dop853") == "cvodes"
@@ -101,6 +104,7 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
         try:
             z = np.asarray(_cvodes_variational(hs)(x0=z0, p=[float(T), float(length)])["xf"]).ravel()
         except RuntimeError as exc:
+            check_interrupt()
             raise RuntimeError(f"arc integration failed: {exc}") from None
         return ArcResult(z[:N_Y], float(z[N_Y + N_Y * N_Y]),
                          z[N_Y:N_Y + N_Y * N_Y].reshape((N_Y, N_Y), order="F"),

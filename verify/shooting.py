@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from transcription.interrupt import check as check_interrupt
 from .flow import integrate_arc
 from .hamiltonian import HamiltonianSystem, N_Y
 
@@ -262,9 +263,11 @@ def gauss_newton(evaluate, w, n_arcs: int, scale: float, tol: float, max_iter: i
     extra = {"J": float("nan"), "H": float("nan"), "dJ": None}
     message, success = "maximum iterations reached", False
     for it in range(max_iter + 1):
+        check_interrupt()
         try:
             R, Jac, extra = evaluate(w, True)
         except (RuntimeError, ValueError) as exc:
+            check_interrupt()
             message = f"diverged: {exc}"
             history.append(float("inf"))
             break
@@ -287,7 +290,7 @@ def gauss_newton(evaluate, w, n_arcs: int, scale: float, tol: float, max_iter: i
                         accepted = True
                         break
                 except (RuntimeError, ValueError):
-                    pass
+                    check_interrupt()
             alpha *= 0.5
         if not accepted:
             message = "no step along the Gauss-Newton direction could be integrated"

@@ -25,4 +25,5 @@ def orbit_to_solution(hs: HamiltonianSystem, orbit: Orbit, segments: int = 8, de
         thrust_levels=list(orbit.thrust_levels), thrust=np.asarray(orbit.thrust, float),
         durations=np.asarray(orbit.durations, float), meshes=list(grid.phases),
         X=Y[:N_X], U=U, lam=Y[N_X:], J=float(orbit.J), status="optimal",
-        stats=dict(stats or {}, source="indirect shooting"), config_text=config_text)
+        stats=dict(stats or {}, source="indirect shooting"), config_text=config_text,
+        model=hs.model.identity())

@@ -151,6 +151,18 @@ class Verification:
     transition: tuple | None = None
     dense: object = None          # the orbit's DenseOrbit, for reuse
 
+    @property
+    def verdict(self) -> str:
+        return self.report.get("verdict", "inconclusive")
+
+    @property
+    def reason(self) -> str:
+        return self.report.get("reason", "")
+
+    def to_dict(self) -> dict:
+        """The report: plain numbers, lists and strings (what verification.json holds)."""
+        return self.report
+
 
 def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool = True,
                  grid_points_per_arc: int = 200, direct_check: bool = True) -> Verification:
