@@ -25,7 +25,8 @@ def main():
     ap.add_argument("--members", type=int, default=200)
     ap.add_argument("--integrator", default="cvodes")
     args = ap.parse_args()
-    from verify.family import load_family_config, run_family
+    from families.config import load_family_config
+    from families.run import run_family
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.yaml")
         yaml.safe_dump({"name": "bench", "start": {"config": os.path.join(ROOT, "configs", "flat_earth.yaml")},
@@ -37,11 +38,11 @@ def main():
         t0 = time.perf_counter()
         run = run_family(cfg, log=lambda *a: None)
         total = time.perf_counter() - t0
-    ms = run["members"]
+    ms = run.members
     newton = sum(m.newton_iterations for m in ms)
-    print(f"members            {len(ms)} (peak-altitude Mach {min(m.peak_altitude_mach for m in ms):.3f} .. "
-          f"{max(m.peak_altitude_mach for m in ms):.3f})")
-    print(f"whole family       {total:.2f} s  (start solve, continuation, {len(run['crossings'])} "
+    print(f"members            {len(ms)} (peak-altitude Mach {min(m.label for m in ms):.3f} .. "
+          f"{max(m.label for m in ms):.3f})")
+    print(f"whole family       {total:.2f} s  (start solve, continuation, {len(run.crossings)} "
           f"verified crossings)")
     print(f"per member         {total / len(ms) * 1e3:.1f} ms  ({newton / len(ms):.2f} Gauss-Newton iterations)")
     print(f"max closure        {max(m.closure for m in ms):.1e}   integrator {args.integrator}")

@@ -33,14 +33,13 @@ def main():
     from verify.flow import integrate_arc
     from verify.hamiltonian import HamiltonianSystem
     from verify.shooting import shoot
-    from problems import CruiseModel
 
     cfg = load_config(os.path.join(ROOT, "configs", "flat_earth.yaml"))
     cfg.solver["print_level"] = 0
     sol = solve(cfg).solution
-    hs = HamiltonianSystem(CruiseModel(cfg.parameters, cfg.earth))
-    orbit = shoot(hs, np.concatenate([sol.X[:, 0], sol.lam[:, 0]]), sol.durations, sol.thrust).orbit
-    y0, T, L = orbit.y0, orbit.thrust[0], orbit.durations[0]
+    hs = HamiltonianSystem(cfg.problem)
+    orbit = shoot(hs, np.concatenate([sol.X[:, 0], sol.lam[:, 0]]), sol.durations, sol.level_values).orbit
+    y0, T, L = orbit.y0, orbit.level_values[0], orbit.durations[0]
     ref = integrate_arc(hs, y0, T, L, variational=True, rtol=3e-14, atol=3e-14)
     rows = []
     for rtol in (1e-12, 1e-13):

@@ -35,16 +35,16 @@ def main():
             subprocess.run(ver + [path], check=True, stdout=subprocess.DEVNULL)
             walls.append(time.perf_counter() - t0)
         sys.path.insert(0, ROOT)
-        from transcription.analysis import model_of
+        from transcription.analysis import problem_of
         from transcription.solution import load_solution
         from verify.hamiltonian import HamiltonianSystem
         from verify.shooting import shoot
         from verify.sufficiency import verify_orbit
         sol = load_solution(path)
         t0 = time.perf_counter()
-        hs = HamiltonianSystem(model_of(sol))
+        hs = HamiltonianSystem(problem_of(sol))
         t1 = time.perf_counter()
-        shot = shoot(hs, np.concatenate([sol.X[:, 0], sol.lam[:, 0]]), sol.durations, sol.thrust)
+        shot = shoot(hs, np.concatenate([sol.X[:, 0], sol.lam[:, 0]]), sol.durations, sol.level_values)
         t2 = time.perf_counter()
         verify_orbit(hs, shot)
         t3 = time.perf_counter()

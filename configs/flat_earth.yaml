@@ -14,6 +14,7 @@
 # problem.
 name: flat_earth
 problem:
+  builtin: cruise
   earth: flat
   parameters: {}          # the paper's values; any VehicleParameters field may be overridden
 phases: [max, min]

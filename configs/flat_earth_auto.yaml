@@ -6,6 +6,7 @@
 # (see the comments there for how they were chosen).
 name: flat_earth_auto
 problem:
+  builtin: cruise
   earth: flat
 phases: auto
 structure:

@@ -9,6 +9,7 @@
 # free-period (H = J) orbits.
 name: spherical_direct
 problem:
+  builtin: cruise
   earth: spherical
 phases: [max, min]
 mesh:

@@ -27,10 +27,10 @@ def flat_run(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def flat_system(flat_run):
-    from transcription.analysis import model_of
+    from transcription.analysis import problem_of
     from verify.hamiltonian import HamiltonianSystem
 
-    return HamiltonianSystem(model_of(flat_run[0].solution))
+    return HamiltonianSystem(problem_of(flat_run[0].solution))
 
 
 @pytest.fixture(scope="session")
@@ -39,7 +39,7 @@ def flat_shot(flat_run, flat_system):
 
     sol = flat_run[0].solution
     y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
-    return shoot(flat_system, y0, sol.durations, sol.thrust, sol.thrust_levels)
+    return shoot(flat_system, y0, sol.durations, sol.level_values, sol.levels)
 
 
 @pytest.fixture(scope="session")

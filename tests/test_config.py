@@ -50,10 +50,10 @@ CASES = [
     ("missing parameter value", mutate(**{"problem.parameters.S": None}), "problem.parameters.S"),
     ("boolean parameter", mutate(**{"problem.parameters.nu": True}), "problem.parameters.nu"),
     ("T_min above T_max", mutate(**{"problem.parameters.T_min": 6e4}), "problem.parameters"),
-    ("unknown thrust level", mutate(phases=["max", "half"]), "phases[1].thrust"),
+    ("unknown thrust level", mutate(phases=["max", "half"]), "phases[1]"),
     ("empty phase list", mutate(phases=[]), "phases"),
     ("missing phases", mutate(phases=KeyError), "phases"),
-    ("repeated arc", mutate(phases=["max", "max", "min"]), "phases[1].thrust"),
+    ("repeated arc", mutate(phases=["max", "max", "min"]), "phases[1]"),
     ("unknown earth", mutate(**{"problem.earth": "round"}), "problem.earth"),
     ("bad bound", mutate(bounds={"M": [10, 4]}), "bounds.M"),
     ("unknown bound", mutate(bounds={"altitude": [0, 1]}), "bounds.altitude"),
@@ -109,7 +109,7 @@ def test_console_script_prints_no_traceback(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    assert "phases[1].thrust" in proc.stderr
+    assert "phases[1]" in proc.stderr
 
 
 def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
@@ -117,11 +117,11 @@ def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
     path = tmp_path / "exp.yaml"
     path.write_text("phases: [max, min]\nproblem: {parameters: {T_max: 5e4, nu: 1e-1}}\n")
     cfg = load_config(str(path))
-    assert cfg.parameters.T_max == 5e4 and cfg.parameters.nu == 0.1
+    assert cfg.problem.spec.parameters["T_max"] == 5e4 and cfg.problem.spec.parameters["nu"] == 0.1
 
 
 @pytest.mark.parametrize("module,args", [("transcription.cli", []), ("transcription.cli", ["--bogus", "x"]),
-                                         ("verify.cli", []), ("verify.family_cli", [])])
+                                         ("verify.cli", []), ("families.cli", [])])
 def test_command_line_misuse_is_one_line(module, args):
     proc = subprocess.run([sys.executable, "-m", module] + args, cwd=ROOT, capture_output=True,
                           text=True)

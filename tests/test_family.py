@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 import yaml
 
+from families.cli import main as family_main
+from families.config import load_family_config
+from families.run import run_family
+from families.store import write_family
 from verify.cli import main as verify_main
-from verify.family import load_family_config, run_family, write_family
-from verify.family_cli import main as family_main
 from .conftest import ROOT
 
 
@@ -46,7 +48,7 @@ def spherical_family(tmp_path_factory):
 def test_flat_family_passes_the_fold_near_mach_2_5(flat_family):
     _, run, summary, _ = flat_family
     assert any(2.4 < m < 2.6 for m in summary["folds"]), summary["folds"]
-    M = [m.peak_altitude_mach for m in run["members"]]
+    M = [m.label for m in run.members]
     assert min(M) < 2.55 and M[0] > 3.0   # came back up in Mach after the fold
 
 
@@ -55,6 +57,7 @@ def test_flat_crossings_include_the_direct_optimum(flat_family, flat_run):
     _, run, summary, _ = flat_family
     J_direct = flat_run[0].solution.J
     best = min(summary["crossings"], key=lambda c: abs(c["peak_altitude_mach"] - 6.38))
+    assert summary["label"] == "peak_altitude_mach"
     assert abs(best["J"] - J_direct) / J_direct < 1e-8
     assert best["verdict"] == "locally_minimizing"
     others = [c for c in summary["crossings"] if c is not best]
@@ -79,7 +82,7 @@ def test_every_member_closes_and_conserves_H(flat_family, spherical_family):
     for _, run, summary, _ in (flat_family, spherical_family):
         assert summary["max_closure"] <= 1e-11
         assert summary["max_H_variation"] <= 1e-10
-        assert summary["min_H_CL_CL"] > 0          # Legendre-Clebsch along the family
+        assert summary["min_H_uu"] > 0          # Legendre-Clebsch along the family
         for b in summary["branches"]:
             assert b["cos_angle_tangent_vs_y_H"] > 1 - 1e-8    # first step along y_H
 
@@ -129,9 +132,9 @@ def test_family_files_and_crossing_solutions_verify(flat_family, capsys):
         for key in ("peak_altitude_mach", "J", "H", "period", "saving_percent", "verdict"):
             assert key in c
     rows = list(csv.DictReader(open(out / "family.csv")))
-    assert len(rows) == s["members"] == len(run["members"])
+    assert len(rows) == s["members"] == len(run.members)
     with np.load(out / "family.npz", allow_pickle=False) as z:
-        assert z["J"].shape == (s["members"],) and int(z["format_version"]) == 1
+        assert z["J"].shape == (s["members"],) and int(z["format_version"]) == 2
     sol = out / "crossings" / "0" / "solution.npz"
     assert verify_main([str(sol), "--json", str(out / "v.json")]) == 0
     capsys.readouterr()
@@ -156,10 +159,10 @@ def test_family_bad_input(tmp_path, capsys, data, key):
 
 @pytest.mark.slow
 def test_family_figures_are_drawn_from_the_stored_files(flat_family, spherical_family, tmp_path):
-    from verify.figures import family_figures
-    for (_, _, _, out), expected in ((flat_family, {"fig1_family.png", "fig2_crossing.png",
-                                                    "h_minus_j.png"}),
-                                     (spherical_family, {"fig7_family.png", "h_minus_j.png",
+    from families.figures import family_figures
+    for (_, _, _, out), expected in ((flat_family, {"family.png", "fig1_family.png",
+                                                    "fig2_crossing.png", "h_minus_j.png"}),
+                                     (spherical_family, {"family.png", "fig7_family.png", "h_minus_j.png",
                                                          "fig8_periodic_vs_steady.png"})):
         d = tmp_path / out.name / "figs"
         paths = family_figures(str(out / "family.npz"), str(out / "summary.json"), str(d))
@@ -179,14 +182,17 @@ def test_two_period_family_branches_off_at_period_doubling(flat_family, tmp_path
                                                "epsilon": 0.01},
                         continuation={"step": 0.05, "members": 6}, integrator="cvodes")
     p2 = run_family(cfg, log=logs.append)
-    mu = [l for l in logs if l.startswith("period doubling")][0]
-    assert "eigenvalue -0.99999" in mu
-    ms = p2["members"]
+    line = [l for l in logs if l.startswith("period doubling")][0]
+    # The bisection ends where the pair meets at -1 (on one side it is a real pair, on the
+    # other a conjugate pair on the unit circle): |mu + 1| ~ sqrt of the bisection width.
+    mu = complex(line.split("eigenvalue ")[1].replace(" ", ""))
+    assert abs(mu + 1) < 1e-5, line
+    ms = p2.members
     assert all(len(m.durations) == 4 for m in ms)
-    from verify.bifurcation import asymmetry
+    from families.bifurcation import asymmetry
     assert all(asymmetry(m.durations) > 1e-3 for m in ms)
     assert max(m.closure for m in ms) <= 1e-11
     # More expensive than the lower (optimal) single-period branch at the same Mach.
-    lower = [m for m in run["members"] if m.H < m.J]
+    lower = [m for m in run.members if m.H < m.J]
     J_lower = max(m.J for m in lower)
     assert all(m.J > J_lower for m in ms)

@@ -18,8 +18,8 @@ from problems import CruiseModel
 from transcription.cli import main as optimize_main
 from transcription.output import write_atomic
 from transcription.solution import load_solution, save_solution
+from families.cli import main as family_main
 from verify.cli import main as verify_main
-from verify.family_cli import main as family_main
 from .conftest import FLAT_CONFIG, ROOT
 
 
@@ -49,7 +49,7 @@ def test_optimize_refuses_an_output_under_a_regular_file_before_solving(tmp_path
 def test_family_refuses_an_output_that_is_a_file_before_tracing(tmp_path, capsys, monkeypatch):
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
-    monkeypatch.setattr("verify.family.run_family", _no_work)
+    monkeypatch.setattr("families.run.run_family", _no_work)
     cfg = os.path.join(ROOT, "configs", "flat_family.yaml")
     assert family_main([cfg, "--out", str(blocker), "--quiet"]) == 2
     err = _one_line(capsys)
@@ -100,7 +100,7 @@ def test_a_write_that_fails_after_the_solve_is_one_line_and_exit_2(tmp_path, cap
 @pytest.mark.parametrize("delay", [1.0, 2.5, 4.5])
 def test_sigint_stops_a_family_at_once_and_keeps_the_members(tmp_path, delay):
     out = tmp_path / "fam"
-    cmd = [sys.executable, "-m", "verify.family_cli", os.path.join(ROOT, "configs", "flat_family.yaml"),
+    cmd = [sys.executable, "-m", "families.cli", os.path.join(ROOT, "configs", "flat_family.yaml"),
            "--out", str(out), "--no-plots", "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
@@ -130,7 +130,9 @@ def test_sigint_stops_a_family_at_once_and_keeps_the_members(tmp_path, delay):
 # -- 2. members are stored while the family is traced ------------------------------------
 
 def test_family_is_stored_every_few_members(flat_run, tmp_path):
-    from verify.family import load_family_config, run_family, write_family
+    from families.config import load_family_config
+    from families.run import run_family
+    from families.store import write_family
     path = tmp_path / "small.yaml"
     path.write_text(yaml.safe_dump({"start": {"solution": flat_run[1]}, "integrator": "cvodes",
                                     "continuation": {"direction": "decreasing_mach", "members": 12},
@@ -140,11 +142,11 @@ def test_family_is_stored_every_few_members(flat_run, tmp_path):
 
     def checkpoint(run):
         write_family(run, cfg, str(tmp_path / "out"))
-        seen.append((len(run["members"]), json.loads((tmp_path / "out" / "summary.json").read_text())))
+        seen.append((len(run.members), json.loads((tmp_path / "out" / "summary.json").read_text())))
     run = run_family(cfg, log=lambda *a: None, checkpoint=checkpoint, every=5)
     assert [n for n, _ in seen[:2]] == [5, 10]
     assert all(s["complete"] is False and s["members"] == n for n, s in seen)
-    assert run["complete"] and len(run["members"]) == 12
+    assert run.complete and len(run.members) == 12
 
 
 # -- 4. files respect the umask ------------------------------------------------------------
@@ -215,7 +217,7 @@ def test_config_paths_are_relative_to_the_config_file(flat_run, tmp_path, capsys
 
 
 def test_shipped_family_config_runs_from_another_directory(tmp_path):
-    from verify.family import load_family_config
+    from families.config import load_family_config
     cfg = load_family_config(os.path.join(ROOT, "configs", "flat_family.yaml"))
     assert cfg.start_config == os.path.join(ROOT, "configs", "flat_earth.yaml")
 
@@ -253,14 +255,16 @@ def test_a_real_orbit_is_far_from_the_degenerate_limits(flat_run):
 
 def test_segment_integrators_are_keyed_by_the_model_not_its_id(flat_run, monkeypatch):
     import transcription.refine as refine
+    from problems import ProblemSpec, build_problem
     sol = flat_run[0].solution
     grid = sol.grid
-    T = np.asarray(sol.thrust)[grid.phase_index]
+    T = np.asarray(sol.level_values)[grid.phase_index]
     # Every model gets the same id, as two models do when one is collected before the
     # other is built.
     monkeypatch.setattr(refine, "id", lambda obj: 4242, raising=False)
     monkeypatch.setattr(refine, "_INTEGRATORS", {})
-    flat, sph = CruiseModel(), CruiseModel(earth="spherical")
+    flat = build_problem(ProblemSpec(builtin="cruise"))
+    sph = build_problem(ProblemSpec(builtin="cruise", options={"earth": "spherical"}))
     e_flat = refine.segment_errors(flat, grid, sol.durations, sol.X, sol.U, T)
     e_sph = refine.segment_errors(sph, grid, sol.durations, sol.X, sol.U, T)
     monkeypatch.setattr(refine, "_INTEGRATORS", {})
@@ -278,17 +282,25 @@ class QuarticDrag(CruiseModel):
         return super().drag_coefficient(C_L) + 0.5 * C_L**4
 
 
-def test_verify_refuses_a_solution_of_a_modified_model(tmp_path, capsys, monkeypatch):
+def _as_builtin(problem, like):
+    """Dress a problem up as the stock builtin (as a patched package would)."""
+    problem.spec = like.spec
+    return problem
+
+
+def test_verify_refuses_a_solution_of_a_modified_model(tmp_path, capsys):
     import transcription.run as run
+    from problems.cruise import problem_of
     from transcription.config import load_config
-    monkeypatch.setattr(run, "CruiseModel", QuarticDrag)
     cfg = load_config(FLAT_CONFIG)
     cfg.solver["print_level"] = 0
+    cfg.problem = _as_builtin(problem_of(QuarticDrag()), cfg.problem)
     res = run.solve(cfg)
     assert res.summary["status"] == "optimal"
     path = tmp_path / "solution.npz"
     save_solution(res.solution, str(path))
-    assert load_solution(str(path)).model["fingerprint"] == QuarticDrag().fingerprint
+    stored = load_solution(str(path)).problem
+    assert stored["builtin"] == "cruise" and stored["fingerprint"] == cfg.problem.fingerprint
     assert verify_main([str(path)]) == 2
     err = _one_line(capsys)
     assert str(path) in err and "physics was changed" in err
@@ -300,9 +312,12 @@ def test_verify_refuses_a_solution_of_a_modified_model(tmp_path, capsys, monkeyp
 
 
 def test_fingerprint_tells_models_apart():
-    from problems import VehicleParameters
-    base = CruiseModel().fingerprint
-    assert CruiseModel().fingerprint == base
-    assert CruiseModel(earth="spherical").fingerprint != base
-    assert CruiseModel(VehicleParameters(C_D0=0.02 * (1 + 1e-15))).fingerprint != base
-    assert QuarticDrag().fingerprint != base
+    from problems import ProblemSpec, VehicleParameters, build_problem
+    from problems.cruise import problem_of
+    base = build_problem(ProblemSpec(builtin="cruise")).fingerprint
+    assert build_problem(ProblemSpec(builtin="cruise")).fingerprint == base
+    assert build_problem(ProblemSpec(builtin="cruise", options={"earth": "spherical"})).fingerprint != base
+    assert problem_of(CruiseModel(VehicleParameters(C_D0=0.02 * (1 + 1e-15)))).fingerprint != base
+    assert problem_of(QuarticDrag()).fingerprint != base
+    # The levels are part of the problem: T_max enters no expression but changes the fingerprint.
+    assert problem_of(CruiseModel(VehicleParameters(T_max=50001.0))).fingerprint != base

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from transcription.analysis import model_of
+from transcription.analysis import problem_of
 from transcription.cli import main as optimize_main
 from transcription.config import load_config
 from transcription.run import solve
@@ -62,10 +62,10 @@ def test_stored_solution_round_trips(flat_run, tmp_path):
     np.testing.assert_array_equal(back.U, sol.U)
     np.testing.assert_array_equal(back.lam, sol.lam)
     np.testing.assert_array_equal(back.durations, sol.durations)
-    assert back.J == sol.J and back.thrust_levels == ["max", "min"]
+    assert back.J == sol.J and back.levels == ["max", "min"]
     with np.load(path, allow_pickle=False) as z:    # no pickles anywhere
-        assert int(z["format_version"]) == 2
-        assert json.loads(str(z["model_json"]))["fingerprint"] == model_of(sol).fingerprint
+        assert int(z["format_version"]) == 3
+        assert json.loads(str(z["problem_json"]))["fingerprint"] == problem_of(sol).fingerprint
         ph0 = z["phase0_states"]
         assert ph0.shape[0] == 3 and z["phase0_range"].shape == (ph0.shape[1],)
 
@@ -96,8 +96,9 @@ def test_optimize_command_writes_solution_summary_and_figures(tmp_path, capsys):
     sol = load_solution(str(out / "solution.npz"))
     assert sol.J == pytest.approx(summary["J"], rel=1e-15)
     figs = sorted(os.listdir(out / "figures"))
-    assert figs == ["fig3_altitude_vs_mach.png", "fig4_gamma_vs_mach.png",
-                    "fig5_CL_vs_range.png", "fig6_load_vs_time.png"]
+    assert figs == ["controls.png", "fig3_altitude_vs_mach.png", "fig4_gamma_vs_mach.png",
+                    "fig5_CL_vs_range.png", "fig6_load_vs_time.png", "outputs.png",
+                    "phase_portrait.png", "states.png"]
     assert all((out / "figures" / f).stat().st_size > 10000 for f in figs)
     assert not [f for f in os.listdir(out) if f.startswith(".tmp")]
 
@@ -136,15 +137,15 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path, monkeypatch):
 
 def test_costates_from_multipliers_satisfy_the_control_law(flat_run):
     """H_CL = 0 at every node with the rescaled multipliers lam = -r_p mu / w."""
+    from transcription.analysis import node_arguments
     sol = flat_run[0].solution
-    model = model_of(sol)
+    problem = problem_of(sol)
     import casadi as ca
-    H_u = ca.Function("H_u", [model.x, model.u, model.lam, model.T],
-                      [ca.gradient(model.H, model.u)])
-    T = np.asarray(sol.thrust)[sol.grid.phase_index]
-    vals = np.array(H_u.map(sol.grid.n)(sol.X, sol.U, sol.lam, T[None, :])).ravel()
-    scale = np.max(np.abs(np.array(model.legendre_clebsch.map(sol.grid.n)(sol.X, sol.U, sol.lam,
-                                                                            T[None, :]))))
+    args = [problem.x, problem.u, problem.lam, problem.p, problem.T]
+    H_u = ca.Function("H_u", args, [ca.gradient(problem.H, problem.u)])
+    X, U, P, T = node_arguments(problem, sol)
+    vals = np.array(H_u.map(sol.grid.n)(X, U, sol.lam, P, T)).ravel()
+    scale = np.max(np.abs(np.array(problem.control_hessian.map(sol.grid.n)(X, U, sol.lam, P, T))))
     assert np.max(np.abs(vals)) / scale < 1e-8
 
 

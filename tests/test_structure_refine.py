@@ -23,9 +23,9 @@ def auto_run():
 def test_auto_finds_the_two_arc_structure_and_the_same_orbit(auto_run, flat_run):
     s = auto_run.summary
     assert s["status"] == "optimal"
-    assert [a["thrust"] for a in s["structure"]] == ["max", "min"]
+    assert [a["level"] for a in s["structure"]] == ["max", "min"]
     assert all("H_T" in a["switch_located_by"] for a in s["structure"])
-    assert s["structure_detection"]["thrust_agrees_with_switching_function"]
+    assert s["structure_detection"]["switched_agrees_with_switching_function"]
     assert s["structure_detection"]["rapid_switching"] == []
     assert abs(auto_run.solution.J - flat_run[0].solution.J) / flat_run[0].solution.J < 1e-8
     np.testing.assert_allclose(auto_run.solution.durations, flat_run[0].solution.durations,
@@ -58,7 +58,7 @@ def test_a_guess_leading_elsewhere_is_reported_as_found():
     assert s["status"] == "optimal" and s["active_bounds"] == []
     assert s["peak_altitude_mach"] < 3.0
     assert abs(s["J"] - 1.757083418) > 1e-3
-    assert [a["thrust"] for a in s["structure"]] == ["max", "min"]
+    assert [a["level"] for a in s["structure"]] == ["max", "min"]
     # The detection saw rapid switching there (a possible singular arc) and says so;
     # verify later finds the switching law violated on this 2-arc orbit.
     assert s["structure_detection"]["rapid_switching"]

@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from verify.cli import main as verify_main
 from verify.compare import direct_vs_indirect
-from verify.hamiltonian import N_Y
+N_Y = 6     # y = (h_bar, M, gamma, lam_h, lam_M, lam_gamma) of the cruise
 from verify.monodromy import jump_matrix, monodromy, symplectic_defect
 from verify.riccati import candidates, riccati_rhs
 from verify.shooting import shoot
@@ -35,14 +35,14 @@ FLAT_PEAK_MACH = 6.383079754553892
 
 
 def test_flat_optimum_headline_numbers_are_pinned(flat_verification, flat_system):
-    from verify.continuation import orbit_samples
+    from families.continuation import member_look
     r = flat_verification.report
     assert r["J"] == pytest.approx(FLAT_J, rel=1e-10)
     assert r["H"] == pytest.approx(FLAT_J, rel=1e-10)
     assert r["period"] == pytest.approx(FLAT_PERIOD, rel=1e-9)
     assert r["switch_ranges"] == pytest.approx([FLAT_SWITCH], rel=1e-9)
     orbit = flat_verification.orbit
-    M_peak = orbit_samples(flat_system, orbit.y0, orbit.durations, orbit.thrust)[0]
+    M_peak = member_look(flat_system, orbit.y0, orbit.durations, orbit.level_values)[0]
     assert M_peak == pytest.approx(FLAT_PEAK_MACH, rel=1e-9)
 
 
@@ -89,12 +89,12 @@ def test_direct_and_indirect_agree(flat_run, flat_system, flat_shot, flat_verifi
 
 def _switched_flow(hs, orbit, y0, rp):
     """y(r_p) of the trajectory from y0 with switches found by H_T = 0 (events)."""
-    T_hi = max(orbit.thrust)
+    T_hi = max(orbit.level_values)
     y, r, k = np.asarray(y0, float), 0.0, 0
     while r < rp - 1e-15:
-        T = orbit.thrust[k % len(orbit.thrust)]
+        T = orbit.level_values[k % len(orbit.level_values)]
         fun = lambda t, z, T=T: hs.dy(z, T)
-        ev = lambda t, z: hs.switching(z)
+        ev = lambda t, z: hs.switching(z, T)
         ev.terminal = True
         ev.direction = 1.0 if T == T_hi else -1.0
         sol = solve_ivp(fun, (0.0, rp - r), y, method="DOP853", rtol=3e-14, atol=3e-14, events=ev)
@@ -116,15 +116,15 @@ def test_monodromy_agrees_with_finite_differences_of_the_flow_map(flat_system, f
     # Start half way along the first arc, so the perturbed switches are found by events.
     r_start = 0.5 * orbit.durations[0]
     from verify.flow import integrate_arc
-    first = integrate_arc(hs, orbit.y0, orbit.thrust[0], r_start, variational=True)
+    first = integrate_arc(hs, orbit.y0, orbit.level_values[0], r_start, variational=True)
     y_mid = first.y
     # Monodromy based at r_start: conjugate by the first half arc.
     Phi_mid = first.Phi @ mono.Phi @ np.linalg.inv(first.Phi)
     eps = 1e-6
     FD = np.zeros((N_Y, N_Y))
     shifted = type(orbit)(y_mid, np.array([orbit.durations[0] - r_start, orbit.durations[1],
-                                           r_start]), np.array([orbit.thrust[0], orbit.thrust[1],
-                                                                orbit.thrust[0]]), [])
+                                           r_start]), np.array([orbit.level_values[0], orbit.level_values[1],
+                                                                orbit.level_values[0]]), [])
     for i in range(N_Y):
         e = np.zeros(N_Y)
         e[i] = eps * max(1.0, abs(y_mid[i]))
@@ -139,8 +139,8 @@ def test_jump_matrix_maps_flow_vectors_and_is_symplectic(flat_system, flat_shot)
     hs, orbit = flat_system, flat_shot.orbit
     mono = monodromy(hs, orbit)
     y_sw = mono.y_starts[1]
-    S = jump_matrix(hs, y_sw, orbit.thrust[0], orbit.thrust[1])
-    np.testing.assert_allclose(S @ hs.dy(y_sw, orbit.thrust[0]), hs.dy(y_sw, orbit.thrust[1]),
+    S = jump_matrix(hs, y_sw, orbit.level_values[0], orbit.level_values[1])
+    np.testing.assert_allclose(S @ hs.dy(y_sw, orbit.level_values[0]), hs.dy(y_sw, orbit.level_values[1]),
                                rtol=0, atol=1e-12)
     assert symplectic_defect(S, hs.K) < 1e-11
 
@@ -148,8 +148,8 @@ def test_jump_matrix_maps_flow_vectors_and_is_symplectic(flat_system, flat_shot)
 def test_period_sensitivity_matches_neighbouring_orbits(flat_system, flat_shot):
     hs, orbit = flat_system, flat_shot.orbit
     dH = 2e-6
-    up = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, H_target=orbit.H + dH)
-    down = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, H_target=orbit.H - dH)
+    up = shoot(hs, orbit.y0, orbit.durations, orbit.level_values, H_target=orbit.H + dH)
+    down = shoot(hs, orbit.y0, orbit.durations, orbit.level_values, H_target=orbit.H - dH)
     assert up.success and down.success
     fd = (up.orbit.period - down.orbit.period) / (2 * dH)
     assert period_sensitivity(flat_shot) == pytest.approx(fd, rel=1e-4)
@@ -170,8 +170,8 @@ def test_riccati_P_solves_the_riccati_equation_along_the_orbit(flat_system, flat
     for i in idx:
         h = r[i + 1] - r[i]
         dP = (P[i + 1] - P[i - 1]) / (2 * h)
-        y_i = integrate_arc(hs, orbit.y0, orbit.thrust[0], r[i]).y if r[i] > 0 else orbit.y0
-        rhs = riccati_rhs(P[i], np.asarray(hs.jac(y_i, orbit.thrust[0])))
+        y_i = integrate_arc(hs, orbit.y0, orbit.level_values[0], r[i]).y if r[i] > 0 else orbit.y0
+        rhs = riccati_rhs(P[i], np.asarray(hs.jac(y_i, orbit.level_values[0])))
         assert np.max(np.abs(dP - rhs)) / np.max(np.abs(rhs)) < 1e-3
 
 
@@ -198,7 +198,7 @@ def test_periodic_riccati_matches_scipy_care_for_constant_coefficients():
 def test_non_optimal_orbit_of_the_family_is_not_called_minimizing(flat_system, flat_shot):
     """An orbit of the same family with H != J fails transversality."""
     hs, orbit = flat_system, flat_shot.orbit
-    other = shoot(hs, orbit.y0, orbit.durations, orbit.thrust, orbit.thrust_levels,
+    other = shoot(hs, orbit.y0, orbit.durations, orbit.level_values, orbit.levels,
                   H_target=orbit.H + 5e-4)
     assert other.success
     ver = verify_orbit(hs, other)

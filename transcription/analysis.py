@@ -1,50 +1,106 @@
 """Figures of merit of a collocation solution: the quantities of the summary.
 
-These read an OrbitSolution and evaluate the model's CasADi functions at the
-grid points; they never re-derive the physics.
+These read an OrbitSolution and evaluate the problem's CasADi functions at
+the grid points; they never re-derive the physics.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from problems import CruiseModel, VehicleParameters, flat_steady_cost, steady_cruise_at_energy
-from .solution import ModelIdentityError, OrbitSolution
+from problems import OrbitView, PeriodicProblem, ProblemIdentityError, rebuild
+from .guess import orbit_end
+from .mesh import interpolate_collocated
+from .solution import OrbitSolution
+
+ModelIdentityError = ProblemIdentityError     # the name the commands catch
 
 
-def rebuild_model(identity: dict, what: str) -> CruiseModel:
-    """The model a stored result was computed with; ModelIdentityError if this program
-    cannot rebuild exactly that model (its fingerprint differs)."""
-    if identity.get("problem") != "cruise":
-        raise ModelIdentityError(f"{what}: key 'model_json': problem {identity.get('problem')!r} "
-                                 "is not one this program can rebuild")
-    try:
-        model = CruiseModel(VehicleParameters(**identity["parameters"]), identity["earth"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ModelIdentityError(f"{what}: key 'model_json': cannot rebuild the model ({exc})") from None
-    if model.fingerprint != identity.get("fingerprint"):
-        note = ""
-        if identity.get("casadi") not in (None, __import__("casadi").__version__):
-            note = f"; it was written with CasADi {identity['casadi']}"
-        raise ModelIdentityError(
-            f"{what}: key 'model_json': the stored model (fingerprint "
-            f"{str(identity.get('fingerprint'))[:12]}) is not the model this program builds from "
-            f"its parameters (fingerprint {model.fingerprint[:12]}): the physics was changed{note}")
-    return model
+@lru_cache(maxsize=32)
+def _rebuild_cached(identity_json: str, what: str) -> PeriodicProblem:
+    return rebuild(json.loads(identity_json), what)
 
 
-def model_of(sol: OrbitSolution, what: str = "solution") -> CruiseModel:
-    return rebuild_model(sol.model, what)
+def problem_of(sol: OrbitSolution, what: str = "solution") -> PeriodicProblem:
+    """The problem a stored solution was computed with, rebuilt and checked (its file's
+    sha256 and the fingerprint of the symbolic problem); ProblemIdentityError if not."""
+    return _rebuild_cached(json.dumps(sol.problem, sort_keys=True), what)
 
 
-def node_thrust(sol: OrbitSolution) -> np.ndarray:
-    """Thrust at every grid point, shape (n,)."""
-    return np.asarray(sol.thrust)[sol.grid.phase_index]
+def node_levels(sol: OrbitSolution) -> np.ndarray:
+    """The switched symbol at every grid point, shape (n,)."""
+    return np.asarray(sol.level_values)[sol.grid.phase_index]
+
+
+def design_vector(problem: PeriodicProblem, sol: OrbitSolution) -> np.ndarray:
+    return np.array([sol.design[n] for n in problem.design_names], dtype=float)
 
 
 def _mapped(fun, n, *args):
     return np.array(fun.map(n)(*args)).reshape(-1, n)
+
+
+def node_arguments(problem, sol):
+    """(X, U, P, T) at the grid points, ready for a mapped problem function."""
+    n = sol.grid.n
+    P = np.repeat(design_vector(problem, sol)[:, None], n, axis=1)
+    return sol.X, sol.U, P, node_levels(sol)[None, :]
+
+
+def hamiltonian_values(problem: PeriodicProblem, sol: OrbitSolution):
+    """H, H_T and the smallest eigenvalue of H_uu at the grid points."""
+    n = sol.grid.n
+    X, U, P, T = node_arguments(problem, sol)
+    H = _mapped(problem.hamiltonian, n, X, U, sol.lam, P, T)[0]
+    H_T = _mapped(problem.switching_function, n, X, U, sol.lam, P, T)[0]
+    if problem.n_u:
+        Huu = np.array(problem.control_hessian.map(n)(X, U, sol.lam, P, T)).reshape(
+            problem.n_u, n, problem.n_u, order="F")
+        lc = np.array([np.linalg.eigvalsh(Huu[:, k, :]).min() for k in range(n)])
+    else:
+        lc = np.full(n, np.inf)
+    return H, H_T, lc
+
+
+def expected_H(problem: PeriodicProblem, sol: OrbitSolution) -> float:
+    """The free-period transversality value of H: J - mayer - s_p d(mayer)/ds_p."""
+    import casadi as ca
+    p, s = problem.p, problem.period_symbol
+    fun = ca.Function("mayer_terms", [p, s], [problem.mayer, ca.jacobian(problem.mayer, s)])
+    phi, dphi = (float(v) for v in fun(design_vector(problem, sol), sol.period))
+    return sol.J - phi - sol.period * dphi
+
+
+def solution_view(problem: PeriodicProblem, sol: OrbitSolution, samples_per_segment: int = 30,
+                  inside: bool = True) -> OrbitView:
+    """The orbit sampled on its collocation polynomials, phase by phase.
+
+    inside=True keeps the samples strictly inside each phase, so each one lands
+    on its own arc (an arc's end and the next arc's start both appear).
+    """
+    grid = sol.grid
+    starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
+    end = orbit_end(problem, sol)
+    s_all, arcs = [], []
+    for ph in range(grid.n_phases):
+        n_seg = grid.phases[ph].fractions.size
+        r = np.linspace(starts[ph], starts[ph + 1], samples_per_segment * n_seg + 1)
+        if inside:
+            r = np.clip(r, starts[ph] + 1e-12 * sol.period, starts[ph + 1] - 1e-12 * sol.period)
+        s_all.append(r)
+        arcs.append(np.full(r.size, ph))
+    s = np.concatenate(s_all)
+    X = grid.interpolate(sol.X, sol.durations, s, end=end)
+    U = interpolate_collocated(grid, sol.U, sol.durations, s)
+    lam = interpolate_collocated(grid, sol.lam, sol.durations, s)
+    return OrbitView(problem, s, X, U, lam, np.concatenate(arcs), sol.period,
+                     np.asarray(sol.durations, float), list(sol.levels),
+                     np.asarray(sol.level_values, float), dict(sol.design), sol.J,
+                     dense=lambda q: grid.interpolate(sol.X, sol.durations, q, end=end),
+                     lam_nodes=sol.lam)
 
 
 @dataclass
@@ -54,81 +110,40 @@ class OrbitDiagnostics:
     r: np.ndarray
     H: np.ndarray
     H_T: np.ndarray
-    H_uu: np.ndarray
-    load_factor: np.ndarray
+    H_uu_min: np.ndarray
     H_minus_J: float
     H_variation: float
     switching_sign_ok: bool
     switching_at_switches: list
-    peak_altitude_mach: float
-    min_energy_bar: float
-    lambda_M_range: tuple
-    max_load_factor: float
+    outputs: dict
 
 
-def hamiltonian_values(model: CruiseModel, sol: OrbitSolution):
-    n = sol.grid.n
-    T = node_thrust(sol)[None, :]
-    H = _mapped(model.hamiltonian, n, sol.X, sol.U, sol.lam, T)[0]
-    H_T = _mapped(model.switching_function, n, sol.X, sol.U, sol.lam)[0]
-    H_uu = _mapped(model.legendre_clebsch, n, sol.X, sol.U, sol.lam, T)[0]
-    return H, H_T, H_uu
-
-
-def peak_altitude_mach(sol: OrbitSolution, samples_per_segment: int = 40) -> float:
-    """Mach number at the point of greatest altitude, where gamma = 0."""
-    from scipy.optimize import brentq   # imported here: it costs 0.3 s at start-up
+def switching_law(problem, sol, H_T) -> tuple:
+    """Pontryagin on every arc (the level minimizes H, which is affine in the switched
+    symbol: the highest level needs H_T <= 0, the lowest H_T >= 0), and H_T at the switches."""
     grid = sol.grid
-    r = np.linspace(0.0, sol.period, samples_per_segment * len(list(grid.segments())) + 1)
-    X = grid.interpolate(sol.X, sol.durations, r)
-    k = int(np.argmax(X[0]))
-    gamma_at = lambda rr: float(grid.interpolate(sol.X[2:3], sol.durations, [rr])[0, 0])
-    lo, hi = r[max(k - 1, 0)], r[min(k + 1, r.size - 1)]
-    r_peak = r[k]
-    if gamma_at(lo) * gamma_at(hi) < 0:
-        r_peak = brentq(gamma_at, lo, hi, xtol=1e-14, rtol=1e-14)
-    return float(grid.interpolate(sol.X[1:2], sol.durations, [r_peak])[0, 0])
-
-
-def min_energy_bar(model: CruiseModel, sol: OrbitSolution, samples_per_segment: int = 40) -> float:
-    grid = sol.grid
-    r = np.linspace(0.0, sol.period, samples_per_segment * len(list(grid.segments())) + 1)
-    X = grid.interpolate(sol.X, sol.durations, r)
-    return float(np.min(model.specific_energy_bar(X[0], X[1])))
-
-
-def steady_reference(model: CruiseModel, sol: OrbitSolution) -> float:
-    """J of the steady cruise the orbit is compared with (lb/ft).
-
-    Flat Earth: J_ss = nu D_min / a, the same anywhere on the q* line (the
-    paper's 1.83 lb/ft).  Spherical Earth: the best steady cruise at the
-    orbit's minimum specific energy (the reference of the paper's Fig. 8).
-    """
-    if model.earth == "flat":
-        return flat_steady_cost(model)
-    return steady_cruise_at_energy(model, min_energy_bar(model, sol)).J
-
-
-def diagnostics(model: CruiseModel, sol: OrbitSolution) -> OrbitDiagnostics:
-    grid = sol.grid
-    H, H_T, H_uu = hamiltonian_values(model, sol)
-    n_load = _mapped(model.load_factor, grid.n, sol.X, sol.U)[0]
-    dev = H - sol.J
-    worst = int(np.argmax(np.abs(dev)))
-    # Pontryagin (Eq. 35): T = T_max needs H_T < 0, T = T_min needs H_T > 0.
-    is_max = np.asarray(sol.thrust)[grid.phase_index] == max(sol.thrust)
+    if not problem.switched or grid.n_phases < 2:
+        return True, []
+    lo, hi = problem.extreme_levels
+    levels = np.array(sol.levels)[grid.phase_index]
     starts = np.concatenate([[0], np.cumsum([ph.n_points for ph in grid.phases])[:-1]])
     interior = np.ones(grid.n, dtype=bool)
     interior[starts] = False   # the switch points themselves, where H_T = 0
-    sign_ok = bool(np.all(np.where(is_max, H_T <= 0, H_T >= 0)[interior]))
-    at_switch = [float(H_T[k]) for k in starts] if grid.n_phases > 1 else []
+    ok = np.where(levels == hi, H_T <= 0, np.where(levels == lo, H_T >= 0, True))
+    return bool(np.all(ok[interior])), [float(H_T[k]) for k in starts]
+
+
+def diagnostics(problem: PeriodicProblem, sol: OrbitSolution) -> OrbitDiagnostics:
+    H, H_T, lc = hamiltonian_values(problem, sol)
+    H_ref = expected_H(problem, sol)
+    dev = H - H_ref
+    worst = int(np.argmax(np.abs(dev)))
+    sign_ok, at_switch = switching_law(problem, sol, H_T)
+    X, U, P, T = node_arguments(problem, sol)
+    Y = _mapped(problem.outputs_function, sol.grid.n, X, U, P, T) if problem.output_names else None
+    outputs = {n: Y[i] for i, n in enumerate(problem.output_names)} if Y is not None else {}
+    scale = max(abs(sol.J), abs(H_ref), 1e-300)
     return OrbitDiagnostics(
-        r=grid.ranges(sol.durations), H=H, H_T=H_T, H_uu=H_uu, load_factor=n_load,
-        H_minus_J=float(dev[worst]),
-        H_variation=float((H.max() - H.min()) / abs(sol.J)),
-        switching_sign_ok=sign_ok, switching_at_switches=at_switch,
-        peak_altitude_mach=peak_altitude_mach(sol),
-        min_energy_bar=min_energy_bar(model, sol),
-        lambda_M_range=(float(sol.lam[1].min()), float(sol.lam[1].max())),
-        max_load_factor=float(n_load.max()),
-    )
+        r=sol.grid.ranges(sol.durations), H=H, H_T=H_T, H_uu_min=lc,
+        H_minus_J=float(dev[worst]), H_variation=float((H.max() - H.min()) / scale),
+        switching_sign_ok=sign_ok, switching_at_switches=at_switch, outputs=outputs)

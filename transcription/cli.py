@@ -1,4 +1,4 @@
-"""`optimize CONFIG [--out DIR] [--no-plots]`: solve a periodic-cruise config.
+"""`optimize CONFIG [--out DIR] [--no-plots]`: solve the periodic optimal control problem of a config.
 
 Exit codes: 0 optimal, 1 the solver failed (or the period collapsed), 2 bad
 input (including an output location that cannot be written), 130 interrupted.
@@ -18,23 +18,38 @@ from .output import (OutputError, check_output_dir, default_output_dir, describe
 from .solution import save_solution
 
 
+def _fmt_range(v) -> str:
+    return f"[{v[0]:.5g}, {v[1]:.5g}]"
+
+
 def format_summary(s: dict) -> str:
     lines = [
         f"status              {s['status']}" + (f"  ({s.get('message')})" if s["status"] != "optimal" else ""),
-        f"J                   {s['J']:.12g} lb/ft   (steady cruise {s['J_steady']:.12g})",
-        f"saving              {s['saving_percent']:.4f} %",
-        f"period r_p          {s['period']:.10g}   arcs {s['thrust_sequence']}",
-        f"phase durations     {', '.join(f'{v:.10g}' for v in s['phase_durations'])}",
-        f"peak-altitude Mach  {s['peak_altitude_mach']:.6g}",
-        f"lambda_M range      [{s['lambda_M_range'][0]:.5g}, {s['lambda_M_range'][1]:.5g}]",
-        f"max load factor     {s['max_load_factor']:.5g} g",
+        f"problem             {s['problem']}",
+        f"J                   {s['J']:.12g}" + (f"   (steady cruise {s['J_steady']:.12g})"
+                                                 if "J_steady" in s else ""),
+    ]
+    if "saving_percent" in s:
+        lines.append(f"saving              {s['saving_percent']:.4f} %")
+    lines.append(f"period              {s['period']:.10g}" + (f"   arcs {s['arcs']}" if s["arcs"] else ""))
+    if len(s["phase_durations"]) > 1:
+        lines.append(f"phase durations     {', '.join(f'{v:.10g}' for v in s['phase_durations'])}")
+    for name, value in s["design"].items():
+        lines.append(f"{name:<19} {value:.10g}   (design)")
+    if "peak_altitude_mach" in s:
+        lines.append(f"peak-altitude Mach  {s['peak_altitude_mach']:.6g}")
+    if "lambda_M_range" in s:
+        lines.append(f"lambda_M range      {_fmt_range(s['lambda_M_range'])}")
+    for name, rng in s["outputs"].items():
+        lines.append(f"{name:<19} {_fmt_range(rng)}   (min, max along the orbit)")
+    lines += [
         f"H - J               {s['H_minus_J']:.3e}   H variation {s['H_variation']:.3e}",
         f"active bounds       {', '.join(s['active_bounds']) or 'none'}",
         f"iterations          {s['iterations']}   solve {s['solve_seconds']:.3f} s, build {s['build_seconds']:.3f} s",
     ]
     if s.get("structure_detection"):
-        arcs = " -> ".join(f"{a['thrust']} {a.get('duration', a['detected_duration']):.6g}"
-                           for a in s["structure"])
+        arcs = " -> ".join(f"{a['level']} "
+                           f"{a.get('duration', a['detected_duration']):.6g}" for a in s["structure"])
         lines.append(f"structure (auto)    {arcs}  (switches from roots of H_T)")
     for w in s.get("warnings", []):
         lines.append(f"WARNING: {w}")

@@ -1,55 +1,32 @@
 """YAML run configurations of the `optimize` command, checked key by key.
 
 Every error is a ConfigError whose message is one line naming the file,
-the key and what was expected.
+the key and what was expected.  The problem is built while the config is
+checked, so that bounds, phases and guesses are checked against its names.
 """
 from __future__ import annotations
 
-import math
 import os
-import re
 from dataclasses import dataclass, field
 from typing import Any
 
-import yaml
-
-from problems import EARTH_MODELS, VehicleParameters
-from .nlp import DEFAULT_BOUNDS
+from problems import ProblemError, ProblemSpec, build_problem
+from problems.loader import BUILTINS, default_parameters, load_module
+from .checks import (ConfigError, check_bool, check_mapping, check_number, check_pair, check_path,
+                     check_string, read_yaml)
 from .refine import RefinementSettings
 
-THRUST_LEVELS = ("max", "min")
-
-
-class YamlLoader(yaml.SafeLoader):
-    """SafeLoader that also reads 5e4 and 1e-12 as floats (YAML 1.2 style).
-
-    PyYAML follows YAML 1.1, where a float needs a dot ("5.0e4"); a config
-    that writes "T_max: 5e4" would otherwise get a string.
-    """
-
-
-YamlLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                  |[-+]?\.(?:inf|Inf|INF)
-                  |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
-
-
-class ConfigError(ValueError):
-    """A bad configuration: the message names the file and the key."""
-
-    def __init__(self, source: str, key: str, expected: str, got: Any = None, *, show_got=True):
-        detail = f", got {got!r}" if show_got else ""
-        super().__init__(f"{source}: key '{key}': expected {expected}{detail}")
-        self.source, self.key = source, key
+TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output", "structure"}
+SOLVER_KEYS = {"tol": float, "acceptable_tol": float, "max_iter": int, "print_level": int,
+               "constr_viol_tol": float, "mu_strategy": str, "hessian_approximation": str,
+               "linear_solver": str, "nlp_scaling_method": str, "bound_relax_factor": float}
+GUESS_KEYS = {"period", "states", "controls", "design", "phase_fractions", "fix_period_first", "from"}
+WAVE_KEYS = {"mean", "amplitude", "phase", "drift"}
 
 
 @dataclass
 class PhaseConfig:
-    thrust: str
+    level: str
     segments: int
     degree: int
 
@@ -58,22 +35,26 @@ class PhaseConfig:
 class GuessConfig:
     """How the initial guess is built.
 
-    Either from steady cruise (mach, period, amplitude, thrust_fraction, phase)
-    or from a stored solution (`from`), interpolated onto the new mesh.
+    Generic: `period`, and for each state or control a constant or a wave
+    mean + amplitude cos(2 pi s/s_p + phase) + drift s/s_p; `design` values;
+    `phase_fractions` of the period per arc.  Problem keys (the cruise's
+    steady-cruise guess) go to the problem's guess hook, in `extra`.  Or a
+    stored solution (`source`), interpolated onto the new mesh.
     """
 
-    mach: float = 6.5
-    period: float = 2.2
-    amplitude: float = 0.01
-    thrust_fraction: float = 0.33
-    phase: float = 0.0
+    period: float | None = None
+    states: dict = field(default_factory=dict)
+    controls: dict = field(default_factory=dict)
+    design: dict = field(default_factory=dict)
+    phase_fractions: list | None = None
+    extra: dict = field(default_factory=dict)
     fix_period_first: bool = True
     source: str | None = None
 
 
 @dataclass
 class StructureConfig:
-    """The single-phase free-thrust NLP that finds the arcs (phases: auto)."""
+    """The single-phase free-switched NLP that finds the arcs (phases: auto)."""
 
     segments: int = 24
     degree: int = 5
@@ -84,8 +65,7 @@ class StructureConfig:
 class RunConfig:
     name: str
     path: str
-    earth: str
-    parameters: VehicleParameters
+    problem: Any                    # PeriodicProblem
     phases: list
     bounds: dict
     guess: GuessConfig
@@ -97,66 +77,215 @@ class RunConfig:
     mesh_segments: int = 8
     mesh_degree: int = 8
     refinement: RefinementSettings | None = None
+    data: dict = field(default_factory=dict)
 
     @property
-    def thrust_sequence(self) -> list:
-        return [ph.thrust for ph in self.phases]
+    def levels(self) -> list:
+        return [ph.level for ph in self.phases]
+
+    @property
+    def spec(self) -> ProblemSpec:
+        return self.problem.spec
 
 
-_TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output",
-             "structure"}
-_SOLVER_KEYS = {"tol": float, "acceptable_tol": float, "max_iter": int, "print_level": int,
-                "constr_viol_tol": float, "mu_strategy": str, "hessian_approximation": str,
-                "linear_solver": str}
-_GUESS_KEYS = {"mach", "period", "amplitude", "thrust_fraction", "phase", "fix_period_first", "from"}
+# -- problem ------------------------------------------------------------------------------
+
+def _problem_spec(src, raw, base_dir) -> ProblemSpec:
+    problem = check_mapping(src, "problem", raw, {"builtin", "file", "earth", "parameters"})
+    if "file" in problem and "builtin" in problem:
+        raise ConfigError(src, "problem", "either problem.file or problem.builtin, not both",
+                          show_got=False)
+    if "file" in problem:
+        path = check_path(src, "problem.file", problem["file"], base_dir, what="a problem file (.py)")
+        if "earth" in problem:
+            raise ConfigError(src, "problem.earth", "no earth key with a problem file (it is a "
+                              "builtin cruise option)", show_got=False)
+        return ProblemSpec(file=path)
+    builtin = problem.get("builtin", "cruise")
+    if builtin not in BUILTINS:
+        raise ConfigError(src, "problem.builtin", f"one of {sorted(BUILTINS)}", builtin)
+    spec = ProblemSpec(builtin=builtin)
+    options = getattr(load_module(spec), "OPTIONS", {})
+    for key in ("earth",):
+        if key in problem:
+            if key not in options:
+                raise ConfigError(src, f"problem.{key}", f"no {key} key for builtin {builtin}",
+                                  show_got=False)
+            spec.options[key] = check_string(src, f"problem.{key}", problem[key], options[key])
+    return spec
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+def build_from_config(src, data: dict, base_dir: str):
+    """The PeriodicProblem a run config names, with its parameter overrides checked."""
+    raw = data.get("problem")
+    spec = _problem_spec(src, raw, base_dir)
+    key = "problem.file" if spec.file else "problem.builtin"
+    try:
+        defaults = default_parameters(load_module(spec), spec.file or spec.builtin)
+    except ProblemError as exc:
+        raise ConfigError(src, key, "a problem file that imports and defines PARAMETERS and build(p)",
+                          str(exc)) from None
+    overrides = check_mapping(src, "problem.parameters", (raw or {}).get("parameters"), set(defaults))
+    spec.parameters = {k: check_number(src, f"problem.parameters.{k}", v) for k, v in overrides.items()}
+    try:
+        return build_problem(spec)
+    except ProblemError as exc:
+        # Name the parameter when the problem's message names exactly one of those set here.
+        named = [k for k in overrides if f"'{k}'" in str(exc)]
+        where = f"problem.parameters.{named[0]}" if len(named) == 1 else (
+            "problem.parameters" if overrides else key)
+        raise ConfigError(src, where, "parameters the problem accepts" if overrides else
+                          "a problem that builds", str(exc)) from None
 
 
-def check_mapping(src, key, value, allowed):
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise ConfigError(src, key, "a mapping", value)
-    for k in value:
-        if k not in allowed:
-            raise ConfigError(src, f"{key}.{k}" if key else str(k),
-                              f"one of {sorted(allowed)} (unknown key)", show_got=False)
-    return value
+# -- mesh and phases ------------------------------------------------------------------------
 
-
-def check_number(src, key, value, *, positive=False, nonneg=False, integer=False):
-    if integer:
-        ok = isinstance(value, int) and not isinstance(value, bool)
-        what = "an integer"
+def _mesh(src, data):
+    mesh = check_mapping(src, "mesh", data.get("mesh"),
+                         {"segments", "degree", "tolerance", "min_degree", "max_degree", "max_passes"})
+    segs = check_number(src, "mesh.segments", mesh.get("segments", 8), positive=True, integer=True)
+    deg = check_number(src, "mesh.degree", mesh.get("degree", 8), positive=True, integer=True)
+    refinement = None
+    extra = ("min_degree", "max_degree", "max_passes")
+    if "tolerance" in mesh:
+        refinement = RefinementSettings(
+            tolerance=check_number(src, "mesh.tolerance", mesh["tolerance"], positive=True))
+        for k in extra:
+            if k in mesh:
+                setattr(refinement, k, check_number(src, f"mesh.{k}", mesh[k], positive=True, integer=True))
+        if refinement.min_degree > refinement.max_degree:
+            raise ConfigError(src, "mesh.min_degree", f"at most mesh.max_degree = {refinement.max_degree}",
+                              refinement.min_degree)
     else:
-        ok = _is_number(value)
-        what = "a number"
-    if ok and positive and not value > 0:
-        ok, what = False, f"a positive {what.split()[-1]}"
-    elif ok and nonneg and value < 0:
-        ok, what = False, f"a non-negative {what.split()[-1]}"
-    elif positive:
-        what = f"a positive {what.split()[-1]}"
-    if not ok:
-        raise ConfigError(src, key, what, value)
-    return int(value) if integer else float(value)
+        for k in extra:
+            if k in mesh:
+                raise ConfigError(src, f"mesh.{k}", "mesh.tolerance to be set as well (refinement)",
+                                  mesh[k])
+    return segs, deg, refinement
 
 
-def check_pair(src, key, value):
-    if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(_is_number(v) for v in value)):
-        raise ConfigError(src, key, "a [lower, upper] pair of numbers", value)
-    if not value[0] <= value[1]:
-        raise ConfigError(src, key, "lower <= upper", value)
-    return (float(value[0]), float(value[1]))
+def _structure(src, data, auto: bool) -> StructureConfig:
+    sc = StructureConfig()
+    raw = check_mapping(src, "structure", data.get("structure"), {"segments", "degree", "min_arc_fraction"})
+    if raw and not auto:
+        raise ConfigError(src, "structure", "phases: auto (structure detection settings)", show_got=False)
+    for k in ("segments", "degree"):
+        if k in raw:
+            setattr(sc, k, check_number(src, f"structure.{k}", raw[k], positive=True, integer=True))
+    if "min_arc_fraction" in raw:
+        sc.min_arc_fraction = check_number(src, "structure.min_arc_fraction", raw["min_arc_fraction"],
+                                           nonneg=True)
+    return sc
 
 
-def resolve_path(base_dir: str, path: str) -> str:
-    """A path written in a config, relative to the config file's folder."""
-    return os.path.normpath(os.path.join(base_dir, os.path.expanduser(path)))
+def _phases(src, data, problem, segs, deg) -> list:
+    levels = list(problem.levels)
+    if not problem.switched:
+        if "phases" in data:
+            raise ConfigError(src, "phases", "no phases key: the problem has no switched symbol, so "
+                              "its orbit is one smooth arc", show_got=False)
+        return [PhaseConfig("", segs, deg)]
+    if "phases" not in data:
+        raise ConfigError(src, "phases", f"a list of levels such as {levels}, or auto", show_got=False)
+    raw = data["phases"]
+    if raw == "auto":
+        return []
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(src, "phases", f"a non-empty list of levels such as {levels}, or auto", raw)
+    phases = []
+    for i, item in enumerate(raw):
+        key = f"phases[{i}]"
+        item = check_mapping(src, key, {"level": item} if isinstance(item, str) else item,
+                             {"level", "thrust", "segments", "degree"})
+        level = item.get("level", item.get("thrust"))
+        if level not in levels:
+            raise ConfigError(src, f"{key}.{'thrust' if 'thrust' in item else 'level'}",
+                              f"a level of {problem.switched_name}, one of {levels}", level)
+        phases.append(PhaseConfig(
+            level, check_number(src, f"{key}.segments", item.get("segments", segs), positive=True, integer=True),
+            check_number(src, f"{key}.degree", item.get("degree", deg), positive=True, integer=True)))
+    for i in range(len(phases)):
+        j = (i + 1) % len(phases)
+        if len(phases) > 1 and phases[i].level == phases[j].level:
+            raise ConfigError(src, f"phases[{j}]", "levels that alternate around the orbit (adjacent "
+                              "arcs of the same level are one arc)", phases[j].level)
+    return phases
+
+
+# -- bounds, guess, solver -------------------------------------------------------------------
+
+def _bounds(src, data, problem) -> dict:
+    allowed = problem.bound_names() | {"phase_duration", "period"}
+    raw = check_mapping(src, "bounds", data.get("bounds"), allowed)
+    bounds = {k: check_pair(src, f"bounds.{k}", v) for k, v in raw.items()}
+    if "phase_duration" in bounds and bounds["phase_duration"][0] <= 0:
+        raise ConfigError(src, "bounds.phase_duration", "a positive lower bound",
+                          list(bounds["phase_duration"]))
+    if "period" in bounds and bounds["period"][0] <= 0:
+        raise ConfigError(src, "bounds.period", "a positive lower bound", list(bounds["period"]))
+    return bounds
+
+
+def _wave(src, key, value):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return {"mean": check_number(src, key, value)}
+    entry = check_mapping(src, key, value, WAVE_KEYS)
+    return {k: check_number(src, f"{key}.{k}", v) for k, v in entry.items()}
+
+
+def _guess(src, data, problem, base_dir, n_phases) -> GuessConfig:
+    g = check_mapping(src, "guess", data.get("guess"), GUESS_KEYS | set(problem.guess_keys))
+    guess = GuessConfig()
+    if "period" in g:
+        guess.period = check_number(src, "guess.period", g["period"], positive=True)
+    for kind, names in (("states", problem.state_names), ("controls", problem.control_names)):
+        entries = check_mapping(src, f"guess.{kind}", g.get(kind), set(names))
+        setattr(guess, kind, {n: _wave(src, f"guess.{kind}.{n}", v) for n, v in entries.items()})
+    design = check_mapping(src, "guess.design", g.get("design"), set(problem.design_names))
+    guess.design = {n: check_number(src, f"guess.design.{n}", v) for n, v in design.items()}
+    if "phase_fractions" in g:
+        fr = g["phase_fractions"]
+        if (not isinstance(fr, list) or len(fr) != n_phases or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in fr)
+                or abs(sum(fr) - 1.0) > 1e-9):
+            raise ConfigError(src, "guess.phase_fractions", f"{n_phases} positive fractions of the "
+                              "period, one per arc, summing to 1", fr)
+        guess.phase_fractions = [float(v) for v in fr]
+    for k in problem.guess_keys:
+        if k in g:
+            guess.extra[k] = check_number(src, f"guess.{k}", g[k])
+    if "fix_period_first" in g:
+        guess.fix_period_first = check_bool(src, "guess.fix_period_first", g["fix_period_first"])
+    if "from" in g:
+        guess.source = check_path(src, "guess.from", g["from"], base_dir, must_exist=False,
+                                  what="a stored solution.npz")
+    if problem.guess_hook is not None:
+        _check_problem_guess(src, problem, guess)
+    return guess
+
+
+def _check_problem_guess(src, problem, guess: GuessConfig) -> None:
+    """Range checks of the cruise's own guess keys (the hook's contract)."""
+    extra = guess.extra
+    if "mach" in extra and not extra["mach"] > 0:
+        raise ConfigError(src, "guess.mach", "a positive number", extra["mach"])
+    if "amplitude" in extra and extra["amplitude"] < 0:
+        raise ConfigError(src, "guess.amplitude", "a non-negative number", extra["amplitude"])
+    if "thrust_fraction" in extra and not 0 < extra["thrust_fraction"] < 1:
+        raise ConfigError(src, "guess.thrust_fraction", "a number in (0, 1)", extra["thrust_fraction"])
+
+
+def _solver(src, data) -> dict:
+    s = check_mapping(src, "solver", data.get("solver"), set(SOLVER_KEYS))
+    solver = {}
+    for k, v in s.items():
+        typ = SOLVER_KEYS[k]
+        if typ is str:
+            solver[k] = check_string(src, f"solver.{k}", v)
+        else:
+            solver[k] = check_number(src, f"solver.{k}", v, integer=typ is int,
+                                     positive=k != "print_level", nonneg=k == "print_level")
+    return solver
 
 
 def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> RunConfig:
@@ -164,163 +293,28 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
     src = source
     if not isinstance(data, dict):
         raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
-    check_mapping(src, "", data, _TOP_KEYS)
-
+    check_mapping(src, "", data, TOP_KEYS)
     name = data.get("name", os.path.splitext(os.path.basename(source))[0])
     if not isinstance(name, str) or not name or "/" in name:
         raise ConfigError(src, "name", "a non-empty string without '/'", name)
-
-    problem = check_mapping(src, "problem", data.get("problem"), {"earth", "parameters"})
-    earth = problem.get("earth", "flat")
-    if earth not in EARTH_MODELS:
-        raise ConfigError(src, "problem.earth", f"one of {list(EARTH_MODELS)}", earth)
-    overrides = check_mapping(src, "problem.parameters", problem.get("parameters"),
-                               set(VehicleParameters.names()))
-    values = {}
-    for k, v in overrides.items():
-        nonneg = k == "T_min"
-        values[k] = check_number(src, f"problem.parameters.{k}", v, positive=not nonneg, nonneg=nonneg)
-    try:
-        parameters = VehicleParameters(**values)
-    except ValueError as exc:
-        raise ConfigError(src, "problem.parameters", "consistent physical parameters",
-                          str(exc), show_got=True) from None
-
-    mesh = check_mapping(src, "mesh", data.get("mesh"),
-                          {"segments", "degree", "tolerance", "min_degree", "max_degree", "max_passes"})
-    seg_default = check_number(src, "mesh.segments", mesh.get("segments", 8), positive=True, integer=True)
-    deg_default = check_number(src, "mesh.degree", mesh.get("degree", 8), positive=True, integer=True)
-    refinement = None
-    if "tolerance" in mesh:
-        refinement = RefinementSettings(
-            tolerance=check_number(src, "mesh.tolerance", mesh["tolerance"], positive=True))
-        for k in ("min_degree", "max_degree", "max_passes"):
-            if k in mesh:
-                setattr(refinement, k, check_number(src, f"mesh.{k}", mesh[k], positive=True, integer=True))
-        if refinement.min_degree > refinement.max_degree:
-            raise ConfigError(src, "mesh.min_degree", f"at most mesh.max_degree = {refinement.max_degree}",
-                              refinement.min_degree)
-    else:
-        for k in ("min_degree", "max_degree", "max_passes"):
-            if k in mesh:
-                raise ConfigError(src, f"mesh.{k}", "mesh.tolerance to be set as well (refinement)",
-                                  mesh[k])
-
-    if "phases" not in data:
-        raise ConfigError(src, "phases", "a list of thrust levels such as [max, min], or auto",
-                          show_got=False)
-    raw_phases = data["phases"]
-    auto = raw_phases == "auto"
-    sc = StructureConfig()
-    raw_structure = check_mapping(src, "structure", data.get("structure"),
-                                   {"segments", "degree", "min_arc_fraction"})
-    if raw_structure and not auto:
-        raise ConfigError(src, "structure", "phases: auto (structure detection settings)",
-                          show_got=False)
-    for k in ("segments", "degree"):
-        if k in raw_structure:
-            setattr(sc, k, check_number(src, f"structure.{k}", raw_structure[k], positive=True, integer=True))
-    if "min_arc_fraction" in raw_structure:
-        sc.min_arc_fraction = check_number(src, "structure.min_arc_fraction",
-                                      raw_structure["min_arc_fraction"], nonneg=True)
-    if auto:
-        raw_phases = ["max"]     # placeholder; the arcs are found at run time
-    if not isinstance(raw_phases, list) or len(raw_phases) == 0:
-        raise ConfigError(src, "phases", "a non-empty list of thrust levels such as [max, min], "
-                          "or auto", raw_phases)
-    phases = []
-    for i, item in enumerate(raw_phases):
-        key = f"phases[{i}]"
-        if isinstance(item, str):
-            item = {"thrust": item}
-        item = check_mapping(src, key, item, {"thrust", "segments", "degree"})
-        thrust = item.get("thrust")
-        if thrust not in THRUST_LEVELS:
-            raise ConfigError(src, f"{key}.thrust", f"a thrust level, one of {list(THRUST_LEVELS)}",
-                              thrust)
-        segs = check_number(src, f"{key}.segments", item.get("segments", seg_default), positive=True,
-                       integer=True)
-        deg = check_number(src, f"{key}.degree", item.get("degree", deg_default), positive=True,
-                      integer=True)
-        phases.append(PhaseConfig(thrust, segs, deg))
-    for i in range(len(phases)):
-        if len(phases) > 1 and phases[i].thrust == phases[(i + 1) % len(phases)].thrust:
-            raise ConfigError(src, f"phases[{(i + 1) % len(phases)}].thrust",
-                              "thrust levels that alternate around the orbit (adjacent arcs of "
-                              "the same level are one arc)", phases[(i + 1) % len(phases)].thrust)
-
-    allowed_bounds = set(DEFAULT_BOUNDS) | {"period"}
-    raw_bounds = check_mapping(src, "bounds", data.get("bounds"), allowed_bounds)
-    bounds = {k: check_pair(src, f"bounds.{k}", v) for k, v in raw_bounds.items()}
-    if "phase_duration" in bounds and bounds["phase_duration"][0] <= 0:
-        raise ConfigError(src, "bounds.phase_duration", "a positive lower bound",
-                          list(bounds["phase_duration"]))
-
-    g = check_mapping(src, "guess", data.get("guess"), _GUESS_KEYS)
-    guess = GuessConfig()
-    for k in ("mach", "period"):
-        if k in g:
-            setattr(guess, k, check_number(src, f"guess.{k}", g[k], positive=True))
-    if "amplitude" in g:
-        guess.amplitude = check_number(src, "guess.amplitude", g["amplitude"], nonneg=True)
-    if "phase" in g:
-        guess.phase = check_number(src, "guess.phase", g["phase"])
-    if "thrust_fraction" in g:
-        tf = check_number(src, "guess.thrust_fraction", g["thrust_fraction"], positive=True)
-        if not tf < 1:
-            raise ConfigError(src, "guess.thrust_fraction", "a number in (0, 1)", tf)
-        guess.thrust_fraction = tf
-    if "fix_period_first" in g:
-        if not isinstance(g["fix_period_first"], bool):
-            raise ConfigError(src, "guess.fix_period_first", "true or false", g["fix_period_first"])
-        guess.fix_period_first = g["fix_period_first"]
-    if "from" in g:
-        if not isinstance(g["from"], str) or not g["from"]:
-            raise ConfigError(src, "guess.from", "a path to a stored solution.npz", g["from"])
-        guess.source = resolve_path(base_dir, g["from"])
-
-    s = check_mapping(src, "solver", data.get("solver"), set(_SOLVER_KEYS))
-    solver = {}
-    for k, v in s.items():
-        typ = _SOLVER_KEYS[k]
-        if typ is str:
-            if not isinstance(v, str):
-                raise ConfigError(src, f"solver.{k}", "a string", v)
-            solver[k] = v
-        else:
-            solver[k] = check_number(src, f"solver.{k}", v, integer=typ is int,
-                                positive=k != "print_level", nonneg=k == "print_level")
-
-    out = check_mapping(src, "output", data.get("output"), {"plots"})
-    plots = out.get("plots", True)
-    if not isinstance(plots, bool):
-        raise ConfigError(src, "output.plots", "true or false", plots)
-
+    problem = build_from_config(src, data, base_dir)
+    segs, deg, refinement = _mesh(src, data)
+    auto = data.get("phases") == "auto" and problem.switched
+    if auto and len(problem.levels) != 2:
+        raise ConfigError(src, "phases", "a list of levels (auto finds the arcs of a two-level "
+                          "switched symbol only)", "auto")
+    structure = _structure(src, data, auto)
+    phases = _phases(src, data, problem, segs, deg)
+    guess = _guess(src, data, problem, base_dir, len(phases) if phases else 1)
     if auto and guess.source:
         raise ConfigError(src, "guess.from", "no stored solution with phases: auto "
-                          "(the structure is found from the steady-cruise guess)", show_got=False)
-    return RunConfig(name=name, path=source, earth=earth, parameters=parameters,
-                     phases=[] if auto else phases, bounds=bounds, guess=guess, solver=solver,
-                     plots=plots, auto_structure=auto, structure=sc, mesh_segments=seg_default,
-                     mesh_degree=deg_default, refinement=refinement)
-
-
-def read_yaml(path: str):
-    """(text, decoded document) of a YAML file; ConfigError with a one-line reason otherwise."""
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
-        raise ConfigError(path, "<file>", "an existing YAML file", show_got=False) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, "<file>", "a readable UTF-8 YAML file",
-                          type(exc).__name__, show_got=True) from None
-    try:
-        return text, yaml.load(text, Loader=YamlLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise ConfigError(path, "<file>", f"valid YAML{where}", show_got=False) from None
+                          "(the structure is found from the guess)", show_got=False)
+    out = check_mapping(src, "output", data.get("output"), {"plots"})
+    plots = check_bool(src, "output.plots", out.get("plots", True))
+    return RunConfig(name=name, path=source, problem=problem, phases=phases,
+                     bounds=_bounds(src, data, problem), guess=guess, solver=_solver(src, data),
+                     plots=plots, auto_structure=auto, structure=structure, mesh_segments=segs,
+                     mesh_degree=deg, refinement=refinement, data=data)
 
 
 def load_config(path: str) -> RunConfig:

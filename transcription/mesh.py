@@ -81,6 +81,10 @@ class OrbitGrid:
     D : scipy.sparse.csr_matrix, shape (n, n)
         (D @ X)[k] is dX/dtau at point k of its segment, using the state
         points of that segment and the first point of the next one (cyclic).
+    wrap : ndarray, shape (n,)
+        The part of column 0 of D that multiplies the orbit's end point (the last
+        segment's +1 point, identified with point 0 for a periodic state); a state
+        whose end is not its start uses D - wrap e_0' plus wrap times its end value.
     """
 
     phases: tuple
@@ -91,6 +95,7 @@ class OrbitGrid:
     phase_position: np.ndarray = field(init=False)
     segment_index: np.ndarray = field(init=False)
     D: sp.csr_matrix = field(init=False)
+    wrap: np.ndarray = field(init=False)
 
     def __post_init__(self):
         if len(self.phases) == 0:
@@ -98,6 +103,7 @@ class OrbitGrid:
         phase_index, seg_frac, weights, position, seg_index = [], [], [], [], []
         rows, cols, vals = [], [], []
         n = sum(ph.n_points for ph in self.phases)
+        wrap = np.zeros(n)
         k0 = 0
         seg_counter = 0
         for p, ph in enumerate(self.phases):
@@ -111,6 +117,8 @@ class OrbitGrid:
                         rows.append(k0 + i)
                         cols.append(cols_seg[j])
                         vals.append(Dseg[i, j])
+                    if k0 + N == n:
+                        wrap[k0 + i] = Dseg[i, N]
                 phase_index += [p] * N
                 seg_frac += [frac] * N
                 weights += list(w)
@@ -127,6 +135,7 @@ class OrbitGrid:
         object.__setattr__(self, "phase_position", np.asarray(position))
         object.__setattr__(self, "segment_index", np.asarray(seg_index))
         object.__setattr__(self, "D", D)
+        object.__setattr__(self, "wrap", wrap)
 
     @property
     def n_phases(self) -> int:
@@ -150,7 +159,7 @@ class OrbitGrid:
                 yield p, k0, int(N), float(frac), float(ph.boundaries[s])
                 k0 += int(N)
 
-    def interpolate(self, values: np.ndarray, durations, r_query) -> np.ndarray:
+    def interpolate(self, values: np.ndarray, durations, r_query, end=None) -> np.ndarray:
         """Evaluate the piecewise collocation polynomials at ranges `r_query`.
 
         Parameters
@@ -160,12 +169,15 @@ class OrbitGrid:
         durations : array_like, shape (P,)
         r_query : array_like, shape (q,)
             Ranges, taken modulo the period.
+        end : array_like, shape (m,), optional
+            The value at the end of the orbit when it is not values[:, 0] (a shifted
+            or open state).
 
         Returns
         -------
         ndarray, shape (m, q)
         """
-        return _piecewise_interpolate(self, values, durations, r_query, collocated=False)
+        return _piecewise_interpolate(self, values, durations, r_query, collocated=False, end=end)
 
 
 def interpolate_collocated(grid: OrbitGrid, values: np.ndarray, durations, r_query) -> np.ndarray:
@@ -188,7 +200,7 @@ def interpolate_collocated(grid: OrbitGrid, values: np.ndarray, durations, r_que
     return _piecewise_interpolate(grid, values, durations, r_query, collocated=True)
 
 
-def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocated: bool):
+def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocated: bool, end=None):
     """Walk the segments and evaluate each one's Lagrange polynomial at the queries in it.
 
     collocated=False: the polynomial of degree N through the N + 1 state points;
@@ -197,7 +209,10 @@ def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocat
     values = np.atleast_2d(values)
     durations = np.asarray(durations, dtype=float)
     period = durations.sum()
-    r_query = np.mod(np.atleast_1d(np.asarray(r_query, dtype=float)), period)
+    r_query = np.atleast_1d(np.asarray(r_query, dtype=float))
+    # Ranges past the period wrap around, except the end itself (r = s_p), which is the
+    # end of the last segment (not always the start: shifted and open states).
+    r_query = np.where(np.abs(r_query - period) <= 1e-14 * period, period, np.mod(r_query, period))
     starts = np.concatenate([[0.0], np.cumsum(durations)])
     out = np.empty((values.shape[0], r_query.size))
     done = np.zeros(r_query.size, dtype=bool)
@@ -211,7 +226,10 @@ def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocat
         if collocated:
             out[:, mask] = values[:, k0:k0 + N] @ interpolation_matrix(lgr_nodes(N)[0], tau).T
         else:
-            idx = [(k0 + j) % grid.n for j in range(N + 1)]
-            out[:, mask] = values[:, idx] @ interpolation_matrix(state_points(N), tau).T
+            pts = values[:, [(k0 + j) % grid.n for j in range(N + 1)]]
+            if end is not None and k0 + N == grid.n:
+                pts = pts.copy()
+                pts[:, -1] = end
+            out[:, mask] = pts @ interpolation_matrix(state_points(N), tau).T
         done |= mask
     return out

@@ -1,36 +1,36 @@
-"""The multiple-phase LGR collocation NLP of a free-period periodic orbit.
+"""The multiple-phase LGR collocation NLP of a free-period periodic problem.
 
-Decision variables: the phase durations, the states at every state point
-and the control C_L at every collocation point.  The dynamics are imposed
-in differential form, D X - (dr/dtau) f(X, U, T) = 0, vectorized over all
-points with ``Function.map``; the path is closed by identifying the end of
-the last phase with the start of the first.  The objective is the range
-average of the running cost, J = (1/r_p) * integral(ell), in lb/ft.
+Decision variables: the phase durations, the states at every state point,
+the end state of every state whose end is not tied to its start (free or
+initial-only boundary), the controls at every collocation point and the
+design parameters.  The dynamics are imposed in differential form,
+
+    D X - (ds/dtau) f(X, U, p, T) = 0,
+
+vectorized over all points with ``Function.map``.  For a periodic state the
+end of the last phase is the start of the first (the cyclic D of the grid);
+a shifted state ends at x(0) + c, a free one at its own end variable.  Path
+constraints hold at every collocation point.  The objective is
+
+    J = mayer(p, s_p) + (1/s_p) * sum of the quadrature of the running cost.
+
+A phase is one arc of the switched symbol at a fixed level; a problem
+without one has a single phase.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from problems import CruiseModel
+from problems import PeriodicProblem
 from .interrupt import check as check_interrupt
 from .mesh import OrbitGrid
 
-# Variable names that a config may bound, with their index in the state or control.
-STATE_BOUND_KEYS = {"h_bar": 0, "M": 1, "gamma": 2}
-CONTROL_BOUND_KEYS = {"C_L": 0}
-# Safety bounds: wide enough never to bind at a cruise orbit, tight enough
-# to keep Ipopt away from cos(gamma) = 0 and M = 0.
-DEFAULT_BOUNDS = {
-    "h_bar": (-1.0, 3.0),
-    "M": (0.5, 40.0),
-    "gamma": (-1.2, 1.2),
-    "C_L": (-2.0, 2.0),
-    "phase_duration": (1e-4, 1e3),
-}
+DEFAULT_PHASE_DURATION = (1e-4, 1e3)
+FREE = (-np.inf, np.inf)
 
 
 @dataclass
@@ -40,17 +40,24 @@ class Guess:
     Attributes
     ----------
     durations : ndarray, shape (P,)
-    X : ndarray, shape (3, n)
+    X : ndarray, shape (n_x, n)
         States at the state points.
-    U : ndarray, shape (1, n)
-        Controls at the collocation points.
+    U : ndarray, shape (n_u, n)
+        Controls at the collocation points (plus the switched fraction row in the
+        structure-detection problem).
+    X_end : ndarray, shape (n_open,)
+        End values of the states with an open end; default: the start values.
+    p : ndarray, shape (n_p,)
+        Design parameters.
     lam_g, lam_x : ndarray or None
-        Multipliers for a warm start.
+        Multipliers for a warm start (lam_g: the defects only).
     """
 
     durations: np.ndarray
     X: np.ndarray
     U: np.ndarray
+    X_end: np.ndarray | None = None
+    p: np.ndarray | None = None
     lam_g: np.ndarray | None = None
     lam_x: np.ndarray | None = None
 
@@ -67,19 +74,21 @@ class NLPResult:
     message : str
         Ipopt's return status.
     J : float
-        Fuel per range (lb/ft).
-    durations : ndarray, shape (P,)
-    thrust : ndarray, shape (P,)
-        Thrust of each phase (lb).
-    X : ndarray, shape (3, n)
-    U : ndarray, shape (1, n)
-    lam : ndarray, shape (3, n)
-        Costate estimates lam_k = -r_p mu_k / w_k from the defect multipliers.
+        The objective (Mayer term plus the period average of the running cost).
+    durations, level_values : ndarray, shape (P,)
+    X : ndarray, shape (n_x, n)
+    X_end : ndarray, shape (n_open,)
+    U : ndarray, shape (n_u, n)
+    p : ndarray, shape (n_p,)
+    lam : ndarray, shape (n_x, n)
+        Costate estimates lam_k = -s_p mu_k / w_k from the defect multipliers.
     lam_g, lam_x : ndarray
-        Raw multipliers, for warm starts.
+        Raw multipliers, for warm starts and the second-order checks.
     active_bounds : list of str
     iterations : int
     build_seconds, solve_seconds : float
+    T_nodes : ndarray, shape (n,)
+        The switched symbol at every point.
     """
 
     success: bool
@@ -87,9 +96,11 @@ class NLPResult:
     message: str
     J: float
     durations: np.ndarray
-    thrust: np.ndarray
+    level_values: np.ndarray
     X: np.ndarray
+    X_end: np.ndarray
     U: np.ndarray
+    p: np.ndarray
     lam: np.ndarray
     lam_g: np.ndarray
     lam_x: np.ndarray
@@ -98,174 +109,247 @@ class NLPResult:
     build_seconds: float
     solve_seconds: float
     T_nodes: np.ndarray | None = None
+    z: np.ndarray | None = None
+
+
+_IPOPT_WORDS = {
+    "Solved_To_Acceptable_Level": "acceptable",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Maximum_Iterations_Exceeded": "max_iterations",
+    "Maximum_CpuTime_Exceeded": "max_time",
+    "Restoration_Failed": "restoration_failed",
+    "Diverging_Iterates": "diverging",
+    "Search_Direction_Becomes_Too_Small": "step_too_small",
+    "Error_In_Step_Computation": "step_error",
+    "Invalid_Number_Detected": "invalid_number",
+    "User_Requested_Stop": "interrupted",
+}
 
 
 def _status_word(return_status: str) -> str:
-    if return_status == "Solve_Succeeded":
-        return "optimal"
-    words = {
-        "Solved_To_Acceptable_Level": "acceptable",
-        "Infeasible_Problem_Detected": "infeasible",
-        "Maximum_Iterations_Exceeded": "max_iterations",
-        "Maximum_CpuTime_Exceeded": "max_time",
-        "Restoration_Failed": "restoration_failed",
-        "Diverging_Iterates": "diverging",
-        "Search_Direction_Becomes_Too_Small": "step_too_small",
-        "Error_In_Step_Computation": "step_error",
-        "Invalid_Number_Detected": "invalid_number",
-        "User_Requested_Stop": "interrupted",
+    return "optimal" if return_status == "Solve_Succeeded" else _IPOPT_WORDS.get(return_status, "failed")
+
+
+def ipopt_options(extra: dict | None, warm_start: bool) -> dict:
+    opts = {
+        "ipopt.hessian_approximation": "exact",
+        "ipopt.linear_solver": "mumps",
+        "ipopt.tol": 1e-12,
+        "ipopt.acceptable_tol": 1e-8,
+        "ipopt.max_iter": 1000,
+        "ipopt.print_level": 5,
+        "ipopt.sb": "yes",
+        "print_time": False,
     }
-    return words.get(return_status, "failed")
+    if warm_start:
+        # Start from the given primal-dual point with a small barrier, so that
+        # Ipopt does not push a converged solution back into the interior.
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-8,
+                     "ipopt.warm_start_bound_push": 1e-9,
+                     "ipopt.warm_start_mult_bound_push": 1e-9})
+    for key, value in (extra or {}).items():
+        opts[key if key.startswith("ipopt.") or key == "print_time" else "ipopt." + key] = value
+    return opts
+
+
+@dataclass
+class Layout:
+    """Where each block of the decision vector z lives."""
+
+    P: int
+    n: int
+    n_x: int
+    n_u: int
+    n_open: int
+    n_p: int
+    slices: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        sizes = [("durations", self.P), ("X", self.n_x * self.n), ("U", self.n_u * self.n),
+                 ("X_end", self.n_open), ("p", self.n_p)]
+        k = 0
+        for name, size in sizes:
+            self.slices[name] = slice(k, k + size)
+            k += size
+        self.size = k
 
 
 class PeriodicCollocationNLP:
-    """Free-period multiple-phase LGR transcription of the cruise problem.
+    """Free-period multiple-phase LGR transcription of a PeriodicProblem.
 
     Parameters
     ----------
-    model : CruiseModel
+    problem : PeriodicProblem
     grid : OrbitGrid
-    thrust : array_like, shape (P,)
-        Thrust of each phase (lb).
+    level_values : array_like, shape (P,)
+        The switched symbol's value on each phase (ignored with free_switched).
     bounds : dict, optional
-        Overrides of DEFAULT_BOUNDS: keys h_bar, M, gamma, C_L,
-        phase_duration (each a (lo, hi) pair) and period (lo, hi).
+        Overrides of the default bounds, keyed by state, control, design or path
+        name, or phase_duration and period; each a (lo, hi) pair.
     ipopt_options : dict, optional
-        Extra Ipopt options.
     warm_start : bool
         Use Ipopt's warm-start settings (the guess carries multipliers).
-    free_thrust : bool
-        Thrust becomes a bounded control T_min <= T <= T_max at every point
-        (the structure-detection problem); `thrust` is then ignored.  Its
-        variable is the fraction T/T_max, so that it is of order one.
-    anchor_gamma : bool
-        Impose gamma = 0 at the first point.  Fixes the phase of a
-        single-phase orbit, which is otherwise free (range invariance).
+    free_switched : bool
+        The switched symbol becomes a bounded control between its lowest and
+        highest level at every point (the structure-detection problem); its
+        variable is the fraction of the way from the lowest to the highest level.
+    anchor : (state index, value), optional
+        x_k(0) = value: fixes the phase of a single-phase orbit, which is otherwise
+        free (the problem is autonomous).
     build_solver : bool
         False builds only the symbolic problem (z, f, g), without Ipopt.
     """
 
-    def __init__(self, model: CruiseModel, grid: OrbitGrid, thrust, bounds=None,
-                 ipopt_options=None, warm_start: bool = False, free_thrust: bool = False,
-                 anchor_gamma: bool = False, build_solver: bool = True):
+    def __init__(self, problem: PeriodicProblem, grid: OrbitGrid, level_values, bounds=None,
+                 ipopt_options=None, warm_start: bool = False, free_switched: bool = False,
+                 anchor=None, build_solver: bool = True):
         t0 = time.perf_counter()
-        if free_thrust:
-            thrust = np.full(grid.n_phases, np.nan)
-        thrust = np.asarray(thrust, dtype=float)
-        if thrust.shape != (grid.n_phases,):
-            raise ValueError(f"need one thrust per phase ({grid.n_phases}), got {thrust.shape}")
-        self.model, self.grid, self.thrust = model, grid, thrust
-        self.free_thrust = free_thrust
-        self.bounds = dict(DEFAULT_BOUNDS)
-        for key, value in (bounds or {}).items():
-            if key not in DEFAULT_BOUNDS and key != "period":
+        level_values = np.full(grid.n_phases, np.nan) if free_switched else \
+            np.asarray(level_values, dtype=float)
+        if level_values.shape != (grid.n_phases,):
+            raise ValueError(f"need one level per phase ({grid.n_phases}), got {level_values.shape}")
+        self.problem, self.grid, self.level_values = problem, grid, level_values
+        self.free_switched, self.anchor = free_switched, anchor
+        self.bounds = self._merged_bounds(bounds or {})
+        self.open_states = [i for i, n in enumerate(problem.state_names)
+                            if not problem.boundary[n].closes]
+        self.layout = Layout(grid.n_phases, grid.n, problem.n_x, problem.n_u + int(free_switched),
+                             len(self.open_states), problem.n_p)
+        self.z, self.f, self.g, self.lbg, self.ubg = self._symbolic_problem()
+        self.lbx, self.ubx = self._variable_bounds()
+        self.n_defects = problem.n_x * grid.n
+        self.n_path = problem.g_path.numel() * grid.n
+        self.solver = ca.nlpsol("periodic_" + problem.name, "ipopt",
+                                {"x": self.z, "f": self.f, "g": self.g},
+                                globals()["ipopt_options"](ipopt_options, warm_start)) \
+            if build_solver else None
+        self.build_seconds = time.perf_counter() - t0
+
+    # -- construction ----------------------------------------------------------------------
+    def _merged_bounds(self, overrides: dict) -> dict:
+        pr = self.problem
+        b = {n: FREE for n in pr.state_names + pr.control_names}
+        b.update(pr.default_bounds)
+        b.update(pr.design_bounds)
+        b.update(pr.path_bounds)
+        b["phase_duration"] = DEFAULT_PHASE_DURATION
+        allowed = pr.bound_names() | {"phase_duration", "period"}
+        for key, value in overrides.items():
+            if key not in allowed:
                 raise ValueError(f"unknown bound {key!r}")
             lo, hi = float(value[0]), float(value[1])
             if not lo <= hi:
-                raise ValueError(f"bound {key!r} needs lower < upper, got {value!r}")
-            self.bounds[key] = (lo, hi)
-        P, n = grid.n_phases, grid.n
+                raise ValueError(f"bound {key!r} needs lower <= upper, got {value!r}")
+            b[key] = (lo, hi)
+        return b
 
-        n_u = 2 if free_thrust else 1
-        durations = ca.MX.sym("durations", P)
-        X = ca.MX.sym("X", 3, n)
-        U = ca.MX.sym("U", n_u, n)
-        z = ca.vertcat(durations, ca.vec(X), ca.vec(U))
-        self._sizes = (P, n)
-        self.n_u = n_u
+    def _symbols(self):
+        L = self.layout
+        durations = ca.MX.sym("durations", L.P)
+        X = ca.MX.sym("X", L.n_x, L.n)
+        U = ca.MX.sym("U", L.n_u, L.n)
+        X_end = ca.MX.sym("X_end", L.n_open)
+        p = ca.MX.sym("p", L.n_p)
+        z = ca.vertcat(durations, ca.vec(X), ca.vec(U), X_end, p)
+        return z, durations, X, U, X_end, p
 
-        # Per-point constants: the phase selector maps durations to dr/dtau.
-        selector = np.zeros((n, P))
-        selector[np.arange(n), grid.phase_index] = 0.5 * grid.segment_fraction
-        dr_dtau = ca.mtimes(ca.DM(selector), durations).T          # (1, n)
-        if free_thrust:
-            T_row = model.params.T_max * U[1, :]
-        else:
-            T_row = ca.DM(thrust[grid.phase_index]).T               # (1, n)
-        f_map = model.dynamics.map(n)
-        ell_map = model.running_cost.map(n)
-        F = f_map(X, U[0, :], T_row)                                 # (3, n)
-        ell = ell_map(X, U[0, :], T_row)                             # (1, n)
-        Dt = ca.DM(grid.D.T.tocsc())                                # sparse (n, n)
-        defects = ca.mtimes(X, Dt) - F * ca.repmat(dr_dtau, 3, 1)   # (3, n)
+    def _switched_row(self, U):
+        grid, pr = self.grid, self.problem
+        if self.free_switched:
+            lo, hi = (pr.levels[k] for k in pr.extreme_levels)
+            return lo + (hi - lo) * U[pr.n_u, :]
+        return ca.DM(self.level_values[grid.phase_index]).T
+
+    def _defects(self, X, X_end, F, dr_dtau):
+        """D X - (ds/dtau) F, with the end of each state as its boundary says."""
+        grid, pr = self.grid, self.problem
+        Dt = ca.DM(grid.D.T.tocsc())
+        defects = ca.mtimes(X, Dt)
+        wrap = ca.DM(grid.wrap).T                                      # (1, n)
+        shift = pr.shift_vector()
+        if np.any(shift):
+            defects = defects + ca.mtimes(ca.DM(shift), wrap)
+        if self.open_states:
+            # The cyclic D ties the end to X[:, 0]; an open state ends at X_end instead.
+            rows = [ca.mtimes(X_end[j] - X[i, 0], wrap) for j, i in enumerate(self.open_states)]
+            correction = ca.MX.zeros(pr.n_x, grid.n)
+            for j, i in enumerate(self.open_states):
+                correction[i, :] = rows[j]
+            defects = defects + correction
+        return defects - F * ca.repmat(dr_dtau, pr.n_x, 1)
+
+    def _symbolic_problem(self):
+        grid, pr, L = self.grid, self.problem, self.layout
+        z, durations, X, U, X_end, p = self._symbols()
+        selector = np.zeros((L.n, L.P))
+        selector[np.arange(L.n), grid.phase_index] = 0.5 * grid.segment_fraction
+        dr_dtau = ca.mtimes(ca.DM(selector), durations).T              # (1, n)
+        T_row = self._switched_row(U)
+        U_smooth = U[:pr.n_u, :]
+        P_rep = ca.repmat(p, 1, L.n)
+        F = pr.dynamics.map(L.n)(X, U_smooth, P_rep, T_row)
+        ell = pr.running_cost.map(L.n)(X, U_smooth, P_rep, T_row)
         period = ca.sum1(durations)
-        quad = ca.sum2(dr_dtau * ca.DM(grid.weights).T * ell)
-        J = quad / period
-
-        g = [ca.vec(defects)]
-        lbg = [np.zeros(3 * n)]
-        ubg = [np.zeros(3 * n)]
+        J = pr.mayer_function(p, period) + ca.sum2(dr_dtau * ca.DM(grid.weights).T * ell) / period
+        g = [ca.vec(self._defects(X, X_end, F, dr_dtau))]
+        lbg, ubg = [np.zeros(pr.n_x * L.n)], [np.zeros(pr.n_x * L.n)]
+        if pr.path_names:
+            G = pr.path_function.map(L.n)(X, U_smooth, P_rep, T_row)
+            g.append(ca.vec(G))
+            lo = np.array([self.bounds[n][0] for n in pr.path_names])
+            hi = np.array([self.bounds[n][1] for n in pr.path_names])
+            lbg.append(np.tile(lo, L.n))
+            ubg.append(np.tile(hi, L.n))
         if "period" in self.bounds:
-            lo, hi = self.bounds["period"]
             g.append(period)
-            lbg.append([lo])
-            ubg.append([hi])
-        if anchor_gamma:
-            g.append(X[2, 0])
-            lbg.append([0.0])
-            ubg.append([0.0])
-        self._g_names = ["defects"] + (["period"] if "period" in self.bounds else [])
-        self.n_defects = 3 * n
-
-        lbx, ubx = self._variable_bounds()
-        self.lbx, self.ubx = lbx, ubx
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        opts = {
-            "ipopt.hessian_approximation": "exact",
-            "ipopt.linear_solver": "mumps",
-            "ipopt.tol": 1e-12,
-            "ipopt.acceptable_tol": 1e-8,
-            "ipopt.max_iter": 1000,
-            "ipopt.print_level": 5,
-            "ipopt.sb": "yes",
-            "print_time": False,
-        }
-        if warm_start:
-            # Start from the given primal-dual point with a small barrier, so that
-            # Ipopt does not push a converged solution back into the interior.
-            opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-8,
-                         "ipopt.warm_start_bound_push": 1e-9,
-                         "ipopt.warm_start_mult_bound_push": 1e-9})
-        for key, value in (ipopt_options or {}).items():
-            opts[key if key.startswith("ipopt.") or key in ("print_time",) else "ipopt." + key] = value
-        # The symbolic problem, also used without Ipopt (second-variation checks).
-        self.z, self.f, self.g = z, J, ca.vertcat(*g)
-        self.solver = ca.nlpsol("periodic_cruise", "ipopt",
-                                {"x": z, "f": J, "g": self.g}, opts) if build_solver else None
-        self.build_seconds = time.perf_counter() - t0
-
-    # -- layout helpers ---------------------------------------------------
-    def pack(self, durations, X, U) -> np.ndarray:
-        return np.concatenate([np.asarray(durations, float).ravel(),
-                               np.asarray(X, float).ravel(order="F"),
-                               np.asarray(U, float).ravel(order="F")])
-
-    def unpack(self, z):
-        P, n = self._sizes
-        z = np.asarray(z, dtype=float).ravel()
-        durations = z[:P]
-        X = z[P:P + 3 * n].reshape((3, n), order="F")
-        U = z[P + 3 * n:].reshape((self.n_u, n), order="F")
-        return durations, X, U
+            lbg.append([self.bounds["period"][0]])
+            ubg.append([self.bounds["period"][1]])
+        return z, J, ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
 
     def _variable_bounds(self):
-        P, n = self._sizes
-        b = self.bounds
-        lo_x = np.array([b[k][0] for k in STATE_BOUND_KEYS])[:, None] * np.ones((1, n))
-        hi_x = np.array([b[k][1] for k in STATE_BOUND_KEYS])[:, None] * np.ones((1, n))
-        lo_u = np.full((self.n_u, n), b["C_L"][0])
-        hi_u = np.full((self.n_u, n), b["C_L"][1])
-        if self.free_thrust:
-            p = self.model.params
-            lo_u[1], hi_u[1] = p.T_min / p.T_max, 1.0
-        lo_d = np.full(P, b["phase_duration"][0])
-        hi_d = np.full(P, b["phase_duration"][1])
-        return self.pack(lo_d, lo_x, lo_u), self.pack(hi_d, hi_x, hi_u)
+        pr, L, b = self.problem, self.layout, self.bounds
+        lo_x = np.array([b[n][0] for n in pr.state_names])[:, None] * np.ones((1, L.n))
+        hi_x = np.array([b[n][1] for n in pr.state_names])[:, None] * np.ones((1, L.n))
+        for i, n in enumerate(pr.state_names):
+            bc = pr.boundary[n]
+            if bc.fixes_start:
+                lo_x[i, 0] = hi_x[i, 0] = bc.initial
+        if self.anchor is not None:
+            k, value = self.anchor
+            lo_x[k, 0] = hi_x[k, 0] = value
+        lo_u = np.array([b[n][0] for n in pr.control_names] + [0.0] * self.free_switched)
+        hi_u = np.array([b[n][1] for n in pr.control_names] + [1.0] * self.free_switched)
+        lo_e = np.array([lo_x[i, 1 % L.n] for i in self.open_states])
+        hi_e = np.array([hi_x[i, 1 % L.n] for i in self.open_states])
+        lo_p = np.array([b[n][0] for n in pr.design_names])
+        hi_p = np.array([b[n][1] for n in pr.design_names])
+        lo_d = np.full(L.P, b["phase_duration"][0])
+        hi_d = np.full(L.P, b["phase_duration"][1])
+        return (self.pack(lo_d, lo_x, lo_u[:, None] * np.ones((1, L.n)), lo_e, lo_p),
+                self.pack(hi_d, hi_x, hi_u[:, None] * np.ones((1, L.n)), hi_e, hi_p))
 
-    # -- solve ---------------------------------------------------------------
-    def solve(self, guess: Guess) -> NLPResult:
-        z0 = self.pack(guess.durations, guess.X, guess.U)
-        z0 = np.clip(z0, self.lbx, self.ubx)
+    # -- layout ------------------------------------------------------------------------------
+    def pack(self, durations, X, U, X_end=None, p=None) -> np.ndarray:
+        L = self.layout
+        X = np.asarray(X, float)
+        X_end = np.asarray(X[self.open_states, 0] if X_end is None else X_end, float).ravel()
+        p = np.zeros(L.n_p) if p is None else np.asarray(p, float).ravel()
+        return np.concatenate([np.asarray(durations, float).ravel(), X.ravel(order="F"),
+                               np.asarray(U, float).reshape(L.n_u, L.n).ravel(order="F"),
+                               X_end, p])
+
+    def unpack(self, z):
+        L, s = self.layout, self.layout.slices
+        z = np.asarray(z, dtype=float).ravel()
+        return (z[s["durations"]], z[s["X"]].reshape((L.n_x, L.n), order="F"),
+                z[s["U"]].reshape((L.n_u, L.n), order="F"), z[s["X_end"]], z[s["p"]])
+
+    # -- solve -------------------------------------------------------------------------------
+    def initial_point(self, guess: Guess) -> dict:
+        U = guess.U
+        if U.shape[0] < self.layout.n_u:       # a detection guess without the switched row
+            U = np.vstack([U, np.full((self.layout.n_u - U.shape[0], self.grid.n), 0.5)])
+        z0 = np.clip(self.pack(guess.durations, guess.X, U, guess.X_end, guess.p), self.lbx, self.ubx)
         args = dict(x0=z0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         if guess.lam_g is not None and np.size(guess.lam_g) == self.n_defects:
             # Multipliers of the defects; any further constraints start at zero.
@@ -273,6 +357,10 @@ class PeriodicCollocationNLP:
                                              np.zeros(self.lbg.size - self.n_defects)])
         if guess.lam_x is not None and np.size(guess.lam_x) == z0.size:
             args["lam_x0"] = guess.lam_x
+        return args
+
+    def solve(self, guess: Guess) -> NLPResult:
+        args = self.initial_point(guess)
         t0 = time.perf_counter()
         try:
             sol = self.solver(**args)
@@ -285,47 +373,64 @@ class PeriodicCollocationNLP:
         z = np.asarray(sol["x"]).ravel()
         lam_g = np.asarray(sol["lam_g"]).ravel()
         lam_x = np.asarray(sol["lam_x"]).ravel()
-        durations, X, U_all = self.unpack(z)
-        U = U_all[:1]
-        T_nodes = (self.model.params.T_max * U_all[1] if self.free_thrust
-                   else self.thrust[self.grid.phase_index])
-        period = durations.sum()
-        mu = lam_g[: self.n_defects].reshape((3, self.grid.n), order="F")
-        lam = -period * mu / self.grid.weights[None, :]
+        return self.result(z, lam_g, lam_x, float(sol["f"]), stats, solve_seconds)
+
+    def result(self, z, lam_g, lam_x, J, stats, solve_seconds) -> NLPResult:
+        pr, grid = self.problem, self.grid
+        durations, X, U_all, X_end, p = self.unpack(z)
+        U = U_all[:pr.n_u]
+        if self.free_switched:
+            lo, hi = (pr.levels[k] for k in pr.extreme_levels)
+            T_nodes = lo + (hi - lo) * U_all[pr.n_u]
+        else:
+            T_nodes = self.level_values[grid.phase_index]
+        mu = lam_g[: self.n_defects].reshape((pr.n_x, grid.n), order="F")
+        lam = -durations.sum() * mu / grid.weights[None, :]
         return NLPResult(
             success=bool(stats.get("success", False)),
             status=_status_word(stats.get("return_status", "")),
-            message=str(stats.get("return_status", "")),
-            J=float(sol["f"]),
-            durations=durations, thrust=self.thrust.copy(), X=X, U=U, lam=lam,
-            lam_g=lam_g, lam_x=lam_x, T_nodes=T_nodes,
+            message=str(stats.get("return_status", "")), J=J,
+            durations=durations, level_values=self.level_values.copy(), X=X, X_end=X_end, U=U,
+            p=p, lam=lam, lam_g=lam_g, lam_x=lam_x, T_nodes=T_nodes,
             active_bounds=self.active_bounds(z, lam_x, lam_g),
             iterations=int(stats.get("iter_count", -1)),
-            build_seconds=self.build_seconds, solve_seconds=solve_seconds,
-        )
+            build_seconds=self.build_seconds, solve_seconds=solve_seconds, z=z)
+
+    def variable_names(self) -> list:
+        """A bound name for every entry of z (None where no bound is reported)."""
+        pr, L = self.problem, self.layout
+        names = ["phase_duration"] * L.P + [n for _ in range(L.n) for n in pr.state_names]
+        u_names = list(pr.control_names) + [None] * self.free_switched   # switched: bang-bang by design
+        names += [n for _ in range(L.n) for n in u_names]
+        names += [pr.state_names[i] for i in self.open_states] + list(pr.design_names)
+        return names
 
     def active_bounds(self, z, lam_x, lam_g, tol=1e-7) -> list:
-        """Names of the bounds that bind at z (multiplier not zero, value at the bound)."""
-        P, n = self._sizes
-        # Thrust at its bounds is the expected bang-bang behaviour, not a path bound.
-        u_names = ["C_L", "thrust"] if self.free_thrust else ["C_L"]
-        names = (["phase_duration"] * P + [k for _ in range(n) for k in STATE_BOUND_KEYS]
-                 + [k for _ in range(n) for k in u_names])
+        """Names of the bounds and path constraints that bind at z (value at the bound,
+        multiplier not zero).  Fixed variables (initial values, the anchor) are left out."""
         active = []
-        scale = max(1.0, np.max(np.abs(lam_x)))
-        for i, name in enumerate(names):
-            if name == "thrust":
-                continue
-            span = self.ubx[i] - self.lbx[i]
-            at_lo = z[i] - self.lbx[i] <= tol * max(1.0, span)
-            at_hi = self.ubx[i] - z[i] <= tol * max(1.0, span)
-            if (at_lo or at_hi) and abs(lam_x[i]) > 1e-10 * scale:
+        scale = max(1.0, np.max(np.abs(lam_x)) if lam_x.size else 1.0)
+
+        def note(name, value, lo, hi, mult, mult_scale):
+            span = hi - lo if np.isfinite(hi - lo) else 1.0
+            at_lo = np.isfinite(lo) and value - lo <= tol * max(1.0, span)
+            at_hi = np.isfinite(hi) and hi - value <= tol * max(1.0, span)
+            if (at_lo or at_hi) and abs(mult) > 1e-10 * mult_scale:
                 label = f"{name} {'lower' if at_lo else 'upper'}"
                 if label not in active:
                     active.append(label)
+        for i, name in enumerate(self.variable_names()):
+            if name is not None and self.lbx[i] < self.ubx[i]:
+                note(name, z[i], self.lbx[i], self.ubx[i], lam_x[i], scale)
+        g_val = np.asarray(ca.Function("g", [self.z], [self.g])(z)).ravel() \
+            if (self.n_path or "period" in self.bounds) else None
+        g_scale = max(1.0, np.max(np.abs(lam_g)) if lam_g.size else 1.0)
+        k0 = self.n_defects
+        for k in range(self.n_path):
+            name = self.problem.path_names[k % len(self.problem.path_names)]
+            note(name, g_val[k0 + k], self.lbg[k0 + k], self.ubg[k0 + k], lam_g[k0 + k], g_scale)
         if "period" in self.bounds:
-            lo, hi = self.bounds["period"]
-            r = z[:P].sum()
-            if abs(lam_g[self.n_defects]) > 1e-10 and (r - lo <= tol * max(1, hi - lo) or hi - r <= tol * max(1, hi - lo)):
-                active.append(f"period {'lower' if r - lo <= tol * max(1, hi - lo) else 'upper'}")
+            k = self.lbg.size - 1
+            if self.lbg[k] < self.ubg[k]:
+                note("period", g_val[k], self.lbg[k], self.ubg[k], lam_g[k], 1.0)
         return active

@@ -17,7 +17,6 @@ import casadi as ca
 import numpy as np
 from numpy.polynomial import legendre as npleg
 
-from problems import CruiseModel
 from .interrupt import check as check_interrupt
 from .lgr import interpolation_matrix, lgr_nodes, state_points
 from .mesh import OrbitGrid, PhaseMesh
@@ -43,31 +42,31 @@ def _check_points(N: int) -> np.ndarray:
 _INTEGRATORS: dict = {}
 
 
-def _segment_integrator(model: CruiseModel, N: int, rtol: float):
-    """CVODES over tau in [-1, 1] under a Legendre-series control, cached per degree.
+def _segment_integrator(problem, N: int, rtol: float):
+    """CVODES over tau in [-1, 1] under Legendre-series controls, cached per degree.
 
-    The control enters as the coefficients of its Legendre series, so one
+    Each control enters as the coefficients of its Legendre series, so one
     compiled integrator serves every segment of degree N; the whole
     integration runs inside CasADi (a Python right-hand side cost 0.4 s per
     refinement pass).
     """
-    # Keyed on what the model computes, never on id(): ids are reused after garbage
+    # Keyed on what the problem computes, never on id(): ids are reused after garbage
     # collection, which once handed a spherical model the flat model's integrator.
-    key = (model.fingerprint, N, rtol)
+    key = (problem.fingerprint, N, rtol)
     if key not in _INTEGRATORS:
-        x = ca.SX.sym("x", 3)
+        x = ca.SX.sym("x", problem.n_x)
         tau = ca.SX.sym("tau")
-        c = ca.SX.sym("c", _MAX_CONTROL_TERMS)
+        c = ca.SX.sym("c", _MAX_CONTROL_TERMS, max(problem.n_u, 1))
         half_length = ca.SX.sym("half_length")
         T = ca.SX.sym("T")
+        p = ca.SX.sym("p", problem.n_p)
         # Legendre series by the three-term recurrence.
-        p_prev, p_cur = 1.0, tau
-        u = c[0] * p_prev + c[1] * p_cur
+        basis = [ca.SX(1.0), tau]
         for k in range(1, _MAX_CONTROL_TERMS - 1):
-            p_prev, p_cur = p_cur, ((2 * k + 1) * tau * p_cur - k * p_prev) / (k + 1)
-            u += c[k + 1] * p_cur
-        ode = half_length * model.dynamics(x, u, T)
-        dae = {"x": x, "t": tau, "p": ca.vertcat(half_length, T, c), "ode": ode}
+            basis.append(((2 * k + 1) * tau * basis[-1] - k * basis[-2]) / (k + 1))
+        u = ca.mtimes(ca.horzcat(*basis), c).T[:problem.n_u]
+        ode = half_length * problem.dynamics(x, u, p, T)
+        dae = {"x": x, "t": tau, "p": ca.vertcat(half_length, T, p, ca.vec(c)), "ode": ode}
         _INTEGRATORS[key] = ca.integrator(
             f"segment_{N}", "cvodes", dae, -1.0, list(_check_points(N)),
             {"abstol": rtol, "reltol": rtol, "linear_multistep_method": "adams",
@@ -75,27 +74,34 @@ def _segment_integrator(model: CruiseModel, N: int, rtol: float):
     return _INTEGRATORS[key]
 
 
-def segment_errors(model: CruiseModel, grid: OrbitGrid, durations, X, U, thrust_nodes,
+def segment_errors(problem, grid: OrbitGrid, durations, X, U, level_nodes, p=None, end=None,
                    rtol: float = 1e-13) -> list:
     """Estimated relative state error of every segment, in grid order.
+
+    end : the state at s = s_p when it is not X[:, 0] (shifted or open states).
 
     Returns
     -------
     list of float, one per segment.
     """
     durations = np.asarray(durations, float)
+    p = np.zeros(problem.n_p) if p is None else np.asarray(p, float)
     errors = []
-    for p, k0, N, frac, start in grid.segments():
+    for ph, k0, N, frac, start in grid.segments():
         check_interrupt()
-        length = frac * durations[p]
+        length = frac * durations[ph]
         tau_c, _ = lgr_nodes(N)
-        idx = [(k0 + j) % grid.n for j in range(N + 1)]
-        x_pts = X[:, idx]
-        # The control's collocation polynomial (degree N - 1) as a Legendre series.
-        coeffs = np.zeros(_MAX_CONTROL_TERMS)
-        coeffs[:N] = npleg.legfit(tau_c, U[0, k0:k0 + N], N - 1)
-        I = _segment_integrator(model, N, rtol)
-        out = I(x0=x_pts[:, 0], p=np.concatenate([[0.5 * length, thrust_nodes[k0]], coeffs]))
+        x_pts = X[:, [(k0 + j) % grid.n for j in range(N + 1)]]
+        if end is not None and k0 + N == grid.n:
+            x_pts = x_pts.copy()
+            x_pts[:, -1] = end
+        # Each control's collocation polynomial (degree N - 1) as a Legendre series.
+        coeffs = np.zeros((_MAX_CONTROL_TERMS, max(problem.n_u, 1)))
+        for j in range(problem.n_u):
+            coeffs[:N, j] = npleg.legfit(tau_c, U[j, k0:k0 + N], N - 1)
+        I = _segment_integrator(problem, N, rtol)
+        out = I(x0=x_pts[:, 0], p=np.concatenate([[0.5 * length, level_nodes[k0]], p,
+                                                   coeffs.ravel(order="F")]))
         x_ode = np.asarray(out["xf"])
         x_poly = x_pts @ interpolation_matrix(state_points(N), _check_points(N)).T
         scale = 1.0 + np.max(np.abs(x_pts), axis=1, keepdims=True)

@@ -1,4 +1,4 @@
-"""From a RunConfig to a solved orbit: guess, NLP solve(s) and the summary."""
+"""From a RunConfig to a solved orbit: guess, NLP solve(s), refinement and the summary."""
 from __future__ import annotations
 
 import time
@@ -6,65 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from problems import CruiseModel, steady_cruise
-from .analysis import diagnostics, steady_reference
-from .config import ConfigError, RunConfig
-from .mesh import OrbitGrid, PhaseMesh, interpolate_collocated
+from problems import identity
+from .analysis import diagnostics, expected_H, solution_view
+from .config import RunConfig
+from .guess import build_guess, guess_from_solution, initial_guess, merged_bounds, orbit_end
+from .mesh import OrbitGrid, PhaseMesh
 from .nlp import Guess, NLPResult, PeriodicCollocationNLP
 from .refine import refine, segment_errors
-from .solution import OrbitSolution, SolutionFileError, load_solution
+from .solution import OrbitSolution
 from .structure import rotated_guess, structure_from_solution
-
-
-def grid_of(cfg: RunConfig) -> OrbitGrid:
-    return OrbitGrid(tuple(PhaseMesh.uniform(ph.segments, ph.degree) for ph in cfg.phases))
-
-
-def thrust_values(model: CruiseModel, levels) -> np.ndarray:
-    return np.array([model.thrust_levels[level] for level in levels], dtype=float)
-
-
-def steady_guess(model: CruiseModel, grid: OrbitGrid, levels, mach: float, period: float,
-                 amplitude: float, thrust_fraction: float, phase: float = 0.0) -> Guess:
-    """A guess built around the optimal steady cruise at Mach `mach`.
-
-    The altitude oscillates as h_ss + amplitude*sin(2 pi r/period + phase) at
-    constant specific energy (so M follows from energy conservation), gamma
-    is the slope of that path and C_L the steady value.  The max-thrust arcs
-    share `thrust_fraction` of the period, the min-thrust arcs the rest.
-    """
-    p = model.params
-    ss = steady_cruise(model, mach)
-    n_max = sum(1 for lv in levels if lv == "max")
-    n_min = len(levels) - n_max
-    durations = np.array([
-        period * (thrust_fraction / n_max if lv == "max" else (1 - thrust_fraction) / max(n_min, 1))
-        for lv in levels])
-    if n_max == 0 or n_min == 0:
-        durations = np.full(len(levels), period / len(levels))
-    r = grid.ranges(durations)
-    theta = 2 * np.pi * r / period + phase
-    h = ss.h_bar + amplitude * np.sin(theta)
-    c = p.a**2 / (2 * p.g * p.F)
-    M = np.sqrt(np.maximum(ss.energy_bar - h, 1e-12) / c)
-    gamma = np.arctan(amplitude * 2 * np.pi / period * np.cos(theta))
-    X = np.vstack([h, M, gamma])
-    U = np.full((1, grid.n), ss.C_L)
-    return Guess(durations, X, U)
-
-
-def guess_from_solution(model: CruiseModel, grid: OrbitGrid, levels, stored: OrbitSolution,
-                        weights: np.ndarray) -> Guess:
-    """Interpolate a stored orbit, with its multipliers, onto a new grid."""
-    durations = np.asarray(stored.durations, float)
-    old = stored.grid
-    r_new = grid.ranges(durations)
-    X = old.interpolate(stored.X, durations, r_new)
-    # Controls and costates live at collocation points; within a phase they are smooth.
-    U = interpolate_collocated(old, stored.U, durations, r_new)
-    lam = interpolate_collocated(old, stored.lam, durations, r_new)
-    mu = -lam * weights[None, :] / durations.sum()
-    return Guess(durations, X, U, lam_g=np.asarray(mu).ravel(order="F"))
 
 
 @dataclass
@@ -75,27 +25,41 @@ class RunResult:
     nlp: NLPResult
     summary: dict
 
+    @property
+    def success(self) -> bool:
+        return self.summary["status"] == "optimal"
 
-def initial_guess(cfg: RunConfig, model: CruiseModel, grid: OrbitGrid) -> tuple[Guess, str]:
-    levels = cfg.thrust_sequence
-    if cfg.guess.source:
-        try:
-            stored = load_solution(cfg.guess.source)
-        except SolutionFileError as exc:
-            raise ConfigError(cfg.path, "guess.from", "a readable stored solution",
-                              str(exc)) from None
-        if stored.thrust_levels != levels:
-            raise ConfigError(cfg.path, "guess.from",
-                              f"a solution with the thrust sequence {levels}",
-                              stored.thrust_levels)
-        return guess_from_solution(model, grid, levels, stored, grid.weights), "stored solution"
-    g = cfg.guess
-    return (steady_guess(model, grid, levels, g.mach, g.period, g.amplitude, g.thrust_fraction,
-                         g.phase), "steady cruise")
+    def to_dict(self) -> dict:
+        """The summary (plain numbers, lists and strings: what summary.json holds)."""
+        return self.summary
 
 
-def _solve_free_period(model, grid, thrust, cfg: RunConfig, guess: Guess, stages: list,
-                       free_thrust: bool = False, anchor_gamma: bool = False) -> tuple:
+def grid_of(cfg: RunConfig) -> OrbitGrid:
+    return OrbitGrid(tuple(PhaseMesh.uniform(ph.segments, ph.degree) for ph in cfg.phases))
+
+
+def level_values(problem, levels) -> np.ndarray:
+    return np.array([problem.level_value(level) for level in levels], dtype=float)
+
+
+def phase_anchor(problem, grid: OrbitGrid, guess: Guess):
+    """(state, value) that fixes the phase of a single-arc orbit, or None.
+
+    An autonomous single-arc orbit with no fixed start can slide along itself; the
+    state that moves fastest at s = 0 (relative to its excursion) is held at its
+    guessed value there.
+    """
+    if grid.n_phases > 1 or any(b.fixes_start for b in problem.boundary.values()):
+        return None
+    s = grid.ranges(guess.durations)
+    rate = np.abs(guess.X[:, 1] - guess.X[:, 0]) / (s[1] - s[0])
+    excursion = np.ptp(guess.X, axis=1) + 1e-300
+    k = int(np.argmax(rate / excursion))
+    return (k, float(guess.X[k, 0]))
+
+
+def _solve_free_period(problem, grid, values, cfg: RunConfig, guess: Guess, stages: list,
+                       free_switched: bool = False, anchor=None) -> tuple:
     """The period homotopy (if asked for) and the free-period solve."""
     solver_opts = dict(cfg.solver)
     build = 0.0
@@ -104,80 +68,86 @@ def _solve_free_period(model, grid, thrust, cfg: RunConfig, guess: Guess, stages
         # collapse the period (chattering towards steady cruise); with the period
         # held at the guess's value it first finds an orbit of that period.
         period = float(np.sum(guess.durations))
-        fixed = PeriodicCollocationNLP(model, grid, thrust, dict(cfg.bounds, period=(period, period)),
-                                       solver_opts, free_thrust=free_thrust,
-                                       anchor_gamma=anchor_gamma)
+        fixed = PeriodicCollocationNLP(problem, grid, values, dict(cfg.bounds, period=(period, period)),
+                                       solver_opts, free_switched=free_switched, anchor=anchor)
         build += fixed.build_seconds
         first = fixed.solve(guess)
         stages.append(("fixed period", first))
         if first.success:
-            U = first.U if not free_thrust else np.vstack([first.U, first.T_nodes[None, :]
-                                                           / model.params.T_max])
-            guess = Guess(first.durations, first.X, U, lam_g=first.lam_g[:fixed.n_defects],
-                          lam_x=first.lam_x)
-    nlp = PeriodicCollocationNLP(model, grid, thrust, cfg.bounds, solver_opts,
-                                 warm_start=guess.lam_g is not None, free_thrust=free_thrust,
-                                 anchor_gamma=anchor_gamma)
+            U = first.U
+            if free_switched:
+                lo, hi = (problem.levels[k] for k in problem.extreme_levels)
+                U = np.vstack([first.U, (first.T_nodes[None, :] - lo) / (hi - lo)])
+            guess = Guess(first.durations, first.X, U, X_end=first.X_end, p=first.p,
+                          lam_g=first.lam_g[:fixed.n_defects], lam_x=first.lam_x)
+    nlp = PeriodicCollocationNLP(problem, grid, values, cfg.bounds, solver_opts,
+                                 warm_start=guess.lam_g is not None, free_switched=free_switched,
+                                 anchor=anchor)
     build += nlp.build_seconds
     result = nlp.solve(guess)
-    stages.append(("free period" + (", free thrust" if free_thrust else ""), result))
+    stages.append(("free period" + (", free switched" if free_switched else ""), result))
     return result, build
 
 
-def detect(cfg: RunConfig, model: CruiseModel, stages: list):
-    """Structure detection: the single-phase free-thrust NLP and its arcs."""
-    sc = cfg.structure
+def detect(cfg: RunConfig, stages: list):
+    """Structure detection: the single-phase free-switched NLP and its arcs."""
+    problem, sc = cfg.problem, cfg.structure
     grid = OrbitGrid((PhaseMesh.uniform(sc.segments, sc.degree),))
-    g = cfg.guess
-    # gamma(0) = 0 anchors the phase: put the crest of the guess at r = 0.
-    base = steady_guess(model, grid, ["max"], g.mach, g.period, g.amplitude, g.thrust_fraction,
-                        g.phase + np.pi / 2)
-    p = model.params
-    share = p.T_min / p.T_max + g.thrust_fraction * (1 - p.T_min / p.T_max)
-    guess = Guess(base.durations, base.X, np.vstack([base.U, np.full((1, grid.n), share)]))
-    result, build = _solve_free_period(model, grid, [np.nan], cfg, guess, stages,
-                                       free_thrust=True, anchor_gamma=True)
-    structure = structure_from_solution(model, grid, result, sc.min_arc_fraction)
+    high = problem.extreme_levels[1]
+    guess, fraction = build_guess(cfg, grid, [high], merged_bounds(cfg), detection=True)
+    guess.U = np.vstack([guess.U, np.full((1, grid.n), fraction)])
+    anchor = phase_anchor(problem, grid, guess)
+    result, build = _solve_free_period(problem, grid, [np.nan], cfg, guess, stages,
+                                       free_switched=True, anchor=anchor)
+    structure = structure_from_solution(problem, grid, result, sc.min_arc_fraction)
     return grid, result, structure, build
 
 
 def solve(cfg: RunConfig, log=print) -> RunResult:
     """Build and solve the NLP of a config; return the solution and its summary."""
     t_start = time.perf_counter()
-    model = CruiseModel(cfg.parameters, cfg.earth)
-    stages = []
-    build = 0.0
-    structure = None
-    history = []
+    problem = cfg.problem
+    stages, build, structure, history = [], 0.0, None, []
     if cfg.auto_structure:
-        det_grid, det, structure, b = detect(cfg, model, stages)
+        det_grid, det, structure, b = detect(cfg, stages)
         build += b
         if not det.success:
             # No structure to build on: report the detection failure itself.
-            return _package(model, cfg, det_grid, ["max"], [model.params.T_max], det, stages,
-                            build, "steady cruise", t_start, structure, history)
+            high = problem.extreme_levels[1]
+            return _package(cfg, det_grid, [high], [np.nan], det, stages, build, "problem guess",
+                            t_start, structure, history)
         levels = structure.levels
         grid = OrbitGrid(tuple(PhaseMesh.uniform(cfg.mesh_segments, cfg.mesh_degree) for _ in levels))
-        guess = rotated_guess(det_grid, det, structure, grid)
+        guess = rotated_guess(problem, det_grid, det, structure, grid)
         guess_kind = "structure detection"
     else:
-        levels = cfg.thrust_sequence
+        levels = cfg.levels
         grid = grid_of(cfg)
-        guess, guess_kind = initial_guess(cfg, model, grid)
-    thrust = thrust_values(model, levels)
-    result, b = _solve_free_period(model, grid, thrust, cfg, guess, stages)
+        guess, guess_kind, _ = initial_guess(cfg, grid, levels)
+    values = level_values(problem, levels)
+    anchor = phase_anchor(problem, grid, guess)
+    result, b = _solve_free_period(problem, grid, values, cfg, guess, stages, anchor=anchor)
     build += b
     if cfg.refinement is not None and result.success:
-        result, grid, history, b = _refine(model, grid, thrust, levels, cfg, result, stages)
+        result, grid, history, b = _refine(cfg, grid, values, levels, result, stages, anchor)
         build += b
-    return _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind, t_start,
+    return _package(cfg, grid, levels, values, result, stages, build, guess_kind, t_start,
                     structure, history)
 
 
-def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind, t_start,
-             structure, history) -> RunResult:
-    """The stored solution and the summary of a finished (or failed) run."""
-    stats = {
+def solution_of(cfg: RunConfig, grid: OrbitGrid, levels, values, result: NLPResult,
+                stats=None) -> OrbitSolution:
+    problem = cfg.problem
+    return OrbitSolution(
+        problem=identity(problem), levels=list(levels), level_values=np.asarray(values, float),
+        durations=result.durations, meshes=list(grid.phases), X=result.X, U=result.U,
+        lam=result.lam, J=result.J, X_end=result.X_end,
+        design={n: float(v) for n, v in zip(problem.design_names, result.p)},
+        status=result.status, stats=stats or {}, config_text=cfg.text)
+
+
+def _stats(cfg, result, stages, build, guess_kind) -> dict:
+    return {
         "iterations": int(sum(s.iterations for _, s in stages)),
         "solve_seconds": float(sum(s.solve_seconds for _, s in stages)),
         "build_seconds": float(build),
@@ -188,59 +158,57 @@ def _package(model, cfg, grid, levels, thrust, result, stages, build, guess_kind
         "period_fixed": bool("period" in cfg.bounds
                              and cfg.bounds["period"][0] == cfg.bounds["period"][1]),
     }
-    sol = OrbitSolution(
-        earth=cfg.earth, parameters=cfg.parameters.as_dict(), thrust_levels=list(levels),
-        thrust=np.asarray(thrust, float), durations=result.durations, meshes=list(grid.phases),
-        X=result.X, U=result.U, lam=result.lam, J=result.J, status=result.status, stats=stats,
-        config_text=cfg.text, model=model.identity())
-    summary = make_summary(model, sol, result, cfg)
+
+
+def _package(cfg, grid, levels, values, result, stages, build, guess_kind, t_start,
+             structure, history) -> RunResult:
+    """The stored solution and the summary of a finished (or failed) run."""
+    if not cfg.problem.switched:
+        levels, values = [""] * grid.n_phases, np.zeros(grid.n_phases)
+    sol = solution_of(cfg, grid, levels, values, result,
+                      _stats(cfg, result, stages, build, guess_kind))
+    summary = make_summary(cfg, sol, result)
     if summary["degenerate_period"] and summary["status"] in ("optimal", "acceptable"):
         summary["status"] = "degenerate"
-    if summary["vanishing_arcs"]:
-        summary.setdefault("warnings", []).append(
-            f"arcs {summary['vanishing_arcs']} shrank to the minimum phase duration: the orbit has "
-            "fewer arcs than configured (try phases: auto, or drop them)")
-    if summary["status"] == "optimal" and not summary["period_fixed"] and (
-            abs(summary["H_minus_J"]) > 1e-6 or summary["H_variation"] > 1e-6):
-        summary.setdefault("warnings", []).append(
-            f"H is not constant to 1e-6 (H - J {summary['H_minus_J']:.1e}, variation "
-            f"{summary['H_variation']:.1e}): the mesh is too coarse for accurate costates; refine it "
-            "(mesh.tolerance) before verifying")
-    if cfg.earth == "spherical" and not summary["period_fixed"]:
-        summary.setdefault("warnings", []).append(
-            "free period over a spherical Earth: the infimum is at orbital speed (J -> 0); fix the "
-            "period or bound the Mach number (see configs/spherical_direct.yaml)")
-    if structure is not None:
-        summary["structure"] = structure.as_summary(sol.durations if len(levels) == len(
-            structure.levels) else None)
-        summary["structure_detection"] = {
-            "J": [s.J for name, s in stages if "free thrust" in name][-1],
-            "period": structure.period,
-            "dropped_arcs": structure.dropped_arcs, "rapid_switching": structure.rapid_switching,
-            "interior_thrust_points": structure.interior_thrust_points,
-            "thrust_agrees_with_switching_function": structure.thrust_agrees,
-        }
-        if structure.rapid_switching:
-            summary.setdefault("warnings", []).append(
-                "rapid switching found: a singular thrust arc is possible (see structure_detection)")
-    else:
-        summary["structure"] = [{"thrust": lv, "duration": float(d), "switch_located_by": "config"}
-                                for lv, d in zip(levels, sol.durations)]
+    # What verify needs to judge the solution as it was computed.
+    sol.stats.update(active_bounds=list(summary["active_bounds"]),
+                     bounds={k: list(v) for k, v in cfg.bounds.items()}, solver=dict(cfg.solver))
+    _structure_summary(summary, structure, levels, sol, stages)
     if history:
         summary["mesh_history"] = history
     summary["total_seconds"] = time.perf_counter() - t_start
     return RunResult(sol, result, summary)
 
 
-def _refine(model, grid, thrust, levels, cfg: RunConfig, result: NLPResult, stages: list):
+def _structure_summary(summary, structure, levels, sol, stages) -> None:
+    if structure is not None:
+        summary["structure"] = structure.as_summary(
+            sol.durations if len(levels) == len(structure.levels) else None)
+        summary["structure_detection"] = {
+            "J": [s.J for name, s in stages if "free switched" in name][-1],
+            "period": structure.period,
+            "dropped_arcs": structure.dropped_arcs, "rapid_switching": structure.rapid_switching,
+            "interior_switched_points": structure.interior_thrust_points,
+            "switched_agrees_with_switching_function": structure.thrust_agrees,
+        }
+        if structure.rapid_switching:
+            summary.setdefault("warnings", []).append(
+                "rapid switching found: a singular arc is possible (see structure_detection)")
+    else:
+        summary["structure"] = [{"level": lv, "duration": float(d), "switch_located_by": "config"}
+                                for lv, d in zip(levels, sol.durations)]
+
+
+def _refine(cfg: RunConfig, grid, values, levels, result: NLPResult, stages: list, anchor):
     """hp refinement passes until the state error estimate meets the tolerance."""
-    settings = cfg.refinement
-    history = []
-    build = 0.0
+    problem, settings = cfg.problem, cfg.refinement
+    history, build = [], 0.0
     for k in range(settings.max_passes + 1):
         t0 = time.perf_counter()
-        errors = segment_errors(model, grid, result.durations, result.X, result.U,
-                                np.asarray(thrust)[grid.phase_index])
+        sol = solution_of(cfg, grid, levels, values, result)
+        errors = segment_errors(problem, grid, result.durations, result.X, result.U,
+                                np.asarray(values)[grid.phase_index], result.p,
+                                end=orbit_end(problem, sol))
         history.append({
             "pass": k, "segments": [int(ph.fractions.size) for ph in grid.phases],
             "degrees": [[int(v) for v in ph.degrees] for ph in grid.phases],
@@ -253,20 +221,15 @@ def _refine(model, grid, thrust, levels, cfg: RunConfig, result: NLPResult, stag
         if not changed:
             break
         new_grid = OrbitGrid(phases)
-        stored = OrbitSolution(cfg.earth, cfg.parameters.as_dict(), list(levels), thrust,
-                               result.durations, list(grid.phases), result.X, result.U, result.lam,
-                               result.J, model=model.identity())
-        guess = guess_from_solution(model, new_grid, levels, stored, new_grid.weights)
-        nlp = PeriodicCollocationNLP(model, new_grid, thrust, cfg.bounds, dict(cfg.solver),
-                                     warm_start=True)
+        guess = guess_from_solution(new_grid, sol, problem)
+        nlp = PeriodicCollocationNLP(problem, new_grid, values, cfg.bounds, dict(cfg.solver),
+                                     warm_start=True, anchor=anchor)
         build += nlp.build_seconds
         new = nlp.solve(guess)
         stages.append((f"refinement pass {k + 1}", new))
-        if not new.success:
-            result = new
-            grid = new_grid
-            break
         result, grid = new, new_grid
+        if not new.success:
+            break
     history[-1]["converged"] = bool(history[-1]["max_error"] <= settings.tolerance)
     return result, grid, history, build
 
@@ -280,17 +243,21 @@ MIN_PERIOD_RATIO = 1e-2
 MIN_STATE_EXCURSION = 1e-6
 
 
-def orbit_scale(model: CruiseModel, sol: OrbitSolution) -> dict:
+def orbit_scale(problem, sol: OrbitSolution) -> dict:
     """The natural period 2 pi / rho(df/dx) of the dynamics linearized at the orbit's mean
-    state, control and thrust, and each state's excursion ptp(x) / max(|x|, 1)."""
+    state, control and level, and each state's excursion ptp(x) / max(|x|, 1)."""
     import casadi as ca
     grid = sol.grid
     w = grid.weights * grid.dtau_scale(sol.durations)
     w = w / w.sum()
-    A = ca.Function("f_x", [model.x, model.u, model.T], [ca.jacobian(model.f, model.x)])
-    T_mean = float(np.asarray(sol.thrust)[grid.phase_index] @ w)
-    rho = float(np.max(np.abs(np.linalg.eigvals(np.array(A(sol.X @ w, sol.U @ w, T_mean))))))
-    excursion = np.ptp(sol.X, axis=1) / np.maximum(np.max(np.abs(sol.X), axis=1), 1.0)
+    A = ca.Function("f_x", [problem.x, problem.u, problem.p, problem.T],
+                    [ca.jacobian(problem.f, problem.x)])
+    T_mean = float(np.asarray(sol.level_values)[grid.phase_index] @ w)
+    p = np.array([sol.design[n] for n in problem.design_names])
+    jac = np.array(A(sol.X @ w, sol.U @ w, p, T_mean))
+    rho = float(np.max(np.abs(np.linalg.eigvals(jac)))) if np.all(np.isfinite(jac)) else 0.0
+    X = np.hstack([sol.X, orbit_end(problem, sol)[:, None]])
+    excursion = np.ptp(X, axis=1) / np.maximum(np.max(np.abs(X), axis=1), 1.0)
     return {"natural_period": 2 * np.pi / rho if rho > 0 else float("inf"),
             "state_excursion": [float(v) for v in excursion]}
 
@@ -311,38 +278,33 @@ def degenerate_reasons(sol: OrbitSolution, at_floor, scale: dict, period_lo) -> 
     return reasons
 
 
-def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg: RunConfig) -> dict:
+def _period_bounds(cfg) -> tuple:
+    lo, hi = cfg.bounds.get("period", (None, None))
+    fixed = lo is not None and lo == hi
+    return lo, fixed
+
+
+def make_summary(cfg: RunConfig, sol: OrbitSolution, result: NLPResult) -> dict:
     """The summary of a run; also stores the along-orbit values of it in sol.along."""
-    d = diagnostics(model, sol)
-    sol.along = {"H": d.H, "H_T": d.H_T, "H_CL_CL": d.H_uu, "lambda_M": sol.lam[1].copy()}
-    ref = steady_reference(model, sol)
+    problem = cfg.problem
+    d = diagnostics(problem, sol)
+    sol.along = {"H": d.H, "H_T": d.H_T, "H_uu_min": d.H_uu_min}
+    period_lo, period_fixed = _period_bounds(cfg)
     lower = cfg.bounds.get("phase_duration", (1e-4, 0))[0]
-    period_lo = cfg.bounds.get("period", (None, None))[0]
-    # The period collapsing onto its lower limit is chattering, not an orbit.
-    period_hi = cfg.bounds.get("period", (None, None))[1]
-    period_fixed = period_lo is not None and period_lo == period_hi
     at_floor = sol.durations <= lower * (1 + 1e-6)
-    scale = orbit_scale(model, sol)
-    reasons = degenerate_reasons(sol, at_floor, scale, period_lo if not period_fixed else None)
+    scale = orbit_scale(problem, sol)
+    reasons = degenerate_reasons(sol, at_floor, scale, None if period_fixed else period_lo)
     degenerate = bool(reasons)
-    vanishing = [int(k) for k in np.nonzero(at_floor)[0]] if not degenerate else []
-    return {
-        "status": sol.status,
-        "message": result.message,
-        "earth": sol.earth,
-        "J": sol.J,
-        "J_steady": ref,
-        "saving_percent": 100.0 * (1.0 - sol.J / ref),
-        "period": sol.period,
+    summary = {
+        "status": sol.status, "message": result.message, "problem": problem.name,
+        "J": sol.J, "period": sol.period,
         "phase_durations": [float(v) for v in sol.durations],
-        "thrust_sequence": list(sol.thrust_levels),
-        "peak_altitude_mach": d.peak_altitude_mach,
-        "min_specific_energy_bar": d.min_energy_bar,
-        "lambda_M_range": list(d.lambda_M_range),
-        "max_load_factor": d.max_load_factor,
-        "H_minus_J": d.H_minus_J,
-        "H_variation": d.H_variation,
-        "legendre_clebsch_min": float(d.H_uu.min()),
+        "arcs": list(sol.levels) if problem.switched else [],
+        "design": dict(sol.design),
+        "outputs": {n: [float(v.min()), float(v.max())] for n, v in d.outputs.items()},
+        "H_expected": expected_H(problem, sol),
+        "H_minus_J": d.H_minus_J, "H_variation": d.H_variation,
+        "legendre_clebsch_min": float(d.H_uu_min.min()),
         "switching_sign_consistent": d.switching_sign_ok,
         "switching_function_at_switches": d.switching_at_switches,
         # A period fixed by the config (lower = upper) binds by design: it is
@@ -350,16 +312,44 @@ def make_summary(model: CruiseModel, sol: OrbitSolution, result: NLPResult, cfg:
         "active_bounds": [b for b in result.active_bounds
                           if not (period_fixed and b.startswith("period"))],
         "period_fixed": bool(period_fixed),
-        "degenerate_period": degenerate,
-        "degenerate_reasons": reasons,
-        "natural_period": scale["natural_period"],
-        "state_excursion": scale["state_excursion"],
-        "vanishing_arcs": vanishing,
-        "iterations": sol.stats["iterations"],
-        "solve_seconds": sol.stats["solve_seconds"],
-        "build_seconds": sol.stats["build_seconds"],
-        "stages": sol.stats["stages"],
+        "degenerate_period": degenerate, "degenerate_reasons": reasons,
+        "natural_period": scale["natural_period"], "state_excursion": scale["state_excursion"],
+        "vanishing_arcs": [int(k) for k in np.nonzero(at_floor)[0]] if not degenerate else [],
+        "iterations": sol.stats["iterations"], "solve_seconds": sol.stats["solve_seconds"],
+        "build_seconds": sol.stats["build_seconds"], "stages": sol.stats["stages"],
         "n_points": int(sol.grid.n),
         "mesh": [{"segments": int(ph.fractions.size), "degree": [int(v) for v in ph.degrees]}
                  for ph in sol.grid.phases],
     }
+    _add_extras(summary, problem, sol, period_fixed)
+    _add_warnings(summary)
+    return summary
+
+
+def _add_extras(summary, problem, sol, period_fixed) -> None:
+    """The problem's own summary values (the cruise: saving, peak-altitude Mach, ...)."""
+    if problem.summary_hook is None and problem.family_label is None:
+        return
+    view = solution_view(problem, sol, samples_per_segment=40, inside=False)
+    view.period_fixed = period_fixed
+    extras = dict(problem.summary_hook(view)) if problem.summary_hook else {}
+    warnings = extras.pop("warnings", [])
+    if problem.family_label is not None and problem.family_label[0] not in extras:
+        extras[problem.family_label[0]] = float(problem.family_label[1](view))
+    summary.update(extras)
+    summary["extras"] = sorted(extras)
+    if warnings:
+        summary.setdefault("warnings", []).extend(warnings)
+
+
+def _add_warnings(summary) -> None:
+    if summary["vanishing_arcs"]:
+        summary.setdefault("warnings", []).append(
+            f"arcs {summary['vanishing_arcs']} shrank to the minimum phase duration: the orbit has "
+            "fewer arcs than configured (try phases: auto, or drop them)")
+    if summary["status"] == "optimal" and not summary["period_fixed"] and (
+            abs(summary["H_minus_J"]) > 1e-6 or summary["H_variation"] > 1e-6):
+        summary.setdefault("warnings", []).append(
+            f"H is not constant to 1e-6 (H - J {summary['H_minus_J']:.1e}, variation "
+            f"{summary['H_variation']:.1e}): the mesh is too coarse for accurate costates; refine it "
+            "(mesh.tolerance) before verifying")

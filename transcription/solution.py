@@ -2,8 +2,10 @@
 
 The file holds only numeric and string arrays (no pickles).  Per phase it
 keeps the mesh, the ranges and states of the state points (including the
-phase's end point), the controls at the collocation points and the costates
-at the state points.
+phase's end point), the controls at the collocation points and the costates.
+It also holds the problem's identity (builtin or file with its sha256, the
+parameters and the fingerprint of the symbolic problem), the design
+parameters and the end values of the states whose end is not their start.
 """
 from __future__ import annotations
 
@@ -19,15 +21,11 @@ from .mesh import OrbitGrid, PhaseMesh
 from .output import write_atomic  # noqa: F401  (re-exported: the one atomic writer)
 
 FORMAT_NAME = "periodic-cruise-solution"
-FORMAT_VERSION = 2     # 2: the model's identity (model_json) is stored
+FORMAT_VERSION = 3     # 2: the model's identity; 3: any PeriodicProblem (levels, design, X_end)
 
 
 class SolutionFileError(ValueError):
     """A file that is missing, unreadable, truncated, foreign or of another version."""
-
-
-class ModelIdentityError(ValueError):
-    """A stored result whose model cannot be rebuilt as it was (changed or unknown)."""
 
 
 @dataclass
@@ -36,54 +34,50 @@ class OrbitSolution:
 
     Attributes
     ----------
-    earth : str
-        "flat" or "spherical".
-    parameters : dict
-        VehicleParameters values.
-    thrust_levels : list of str
-        "max" or "min" per phase.
-    thrust : ndarray, shape (P,)
-        Thrust per phase (lb).
+    problem : dict
+        The problem's identity (problems.identity), checked when it is rebuilt.
+    levels : list of str
+        The switched symbol's level on each phase ("" without one).
+    level_values : ndarray, shape (P,)
     durations : ndarray, shape (P,)
-        Phase durations, scaled range (-); the period is their sum.
+        Phase durations in the independent variable; the period is their sum.
     meshes : list of PhaseMesh
-    X : ndarray, shape (3, n)
-        [h_bar, M, gamma] at the state points (cyclic).
-    U : ndarray, shape (1, n)
-        C_L at the collocation points.
-    lam : ndarray, shape (3, n)
-        Costates (paper convention) at the collocation points.
+    X : ndarray, shape (n_x, n)
+        States at the state points (cyclic: the orbit's end is point 0, shifted
+        for shifted states, X_end for open ones).
+    U : ndarray, shape (n_u, n)
+        Controls at the collocation points.
+    lam : ndarray, shape (n_x, n)
+        Costates (H = ell + lam' f) at the collocation points.
     J : float
-        Fuel per range (lb/ft).
+        The objective.
+    X_end : ndarray, shape (n_open,)
+        End values of the states with an open end (free or initial-only).
+    design : dict
+        Design parameter values.
     status : str
     stats : dict
-        Solver statistics (iterations, seconds, ...).
     config_text : str
         The YAML that produced the run.
     along : dict of ndarray, shape (n,) each
-        Optional along-orbit values at the grid points (H, H_T, ...), stored
-        as "along_<name>"; not needed to read the orbit back.
-    model : dict
-        The model's identity (problem, earth, parameters, fingerprint of the
-        symbolic model), from CruiseModel.identity(); checked when the model
-        is rebuilt from the file.
+        Optional along-orbit values at the grid points (H, H_T, ...).
     """
 
-    earth: str
-    parameters: dict
-    thrust_levels: list
-    thrust: np.ndarray
+    problem: dict
+    levels: list
+    level_values: np.ndarray
     durations: np.ndarray
     meshes: list
     X: np.ndarray
     U: np.ndarray
     lam: np.ndarray
     J: float
+    X_end: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    design: dict = field(default_factory=dict)
     status: str = "optimal"
     stats: dict = field(default_factory=dict)
     config_text: str = ""
     along: dict = field(default_factory=dict)
-    model: dict = field(default_factory=dict)
 
     @property
     def grid(self) -> OrbitGrid:
@@ -106,27 +100,27 @@ def _phase_slices(grid: OrbitGrid):
 
 def solution_arrays(sol: OrbitSolution) -> dict:
     """The arrays of the stored format."""
+    if not sol.problem.get("fingerprint"):
+        raise ValueError("a solution is stored only with its problem's identity (sol.problem)")
     grid = sol.grid
     r = grid.ranges(sol.durations)
     n = grid.n
-    if not sol.model.get("fingerprint"):
-        raise ValueError("a solution is stored only with its model's identity (sol.model)")
     arrays = {
         "format": np.array(FORMAT_NAME),
-        "model_json": np.array(json.dumps(sol.model, sort_keys=True)),
         "format_version": np.array(FORMAT_VERSION),
-        "earth": np.array(sol.earth),
-        "parameters_json": np.array(json.dumps(sol.parameters, sort_keys=True)),
+        "problem_json": np.array(json.dumps(sol.problem, sort_keys=True)),
+        "design_json": np.array(json.dumps(sol.design, sort_keys=True)),
         "stats_json": np.array(json.dumps(sol.stats, sort_keys=True, default=float)),
         "config_yaml": np.array(sol.config_text),
         "status": np.array(sol.status),
-        "thrust_levels": np.array(sol.thrust_levels),
-        "thrust": np.asarray(sol.thrust, float),
+        "levels": np.array(sol.levels),
+        "level_values": np.asarray(sol.level_values, float),
         "phase_durations": np.asarray(sol.durations, float),
+        "X_end": np.asarray(sol.X_end, float),
         "J": np.array(float(sol.J)),
         "n_phases": np.array(len(sol.meshes)),
+        "along_range": r,
     }
-    arrays["along_range"] = r
     for name, values in sol.along.items():
         arrays[f"along_{name}"] = np.asarray(values, float)
     starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
@@ -148,8 +142,7 @@ def save_solution(sol: OrbitSolution, path: str) -> None:
     write_atomic(path, buf.getvalue())
 
 
-def load_solution(path: str) -> OrbitSolution:
-    """Read a stored solution; raise SolutionFileError with a one-line reason."""
+def _read_arrays(path: str) -> dict:
     if not os.path.exists(path):
         raise SolutionFileError(f"{path}: no such file")
     try:
@@ -162,7 +155,14 @@ def load_solution(path: str) -> OrbitSolution:
     version = int(data.get("format_version", -1))
     if version != FORMAT_VERSION:
         raise SolutionFileError(
-            f"{path}: key 'format_version' is {version}, this program reads version {FORMAT_VERSION}")
+            f"{path}: key 'format_version' is {version}, this program reads version {FORMAT_VERSION}"
+            + (" (written by an older version: run optimize again)" if 0 < version < FORMAT_VERSION else ""))
+    return data
+
+
+def load_solution(path: str) -> OrbitSolution:
+    """Read a stored solution; raise SolutionFileError with a one-line reason."""
+    data = _read_arrays(path)
     try:
         P = int(data["n_phases"])
         meshes, X, U, lam = [], [], [], []
@@ -172,22 +172,21 @@ def load_solution(path: str) -> OrbitSolution:
             U.append(data[f"phase{p}_controls"])
             lam.append(data[f"phase{p}_costates"][:, :-1])
         sol = OrbitSolution(
-            earth=str(data["earth"]),
-            parameters=json.loads(str(data["parameters_json"])),
-            thrust_levels=[str(s) for s in data["thrust_levels"]],
-            thrust=np.asarray(data["thrust"], float),
+            problem=json.loads(str(data["problem_json"])),
+            levels=[str(s) for s in data["levels"]],
+            level_values=np.asarray(data["level_values"], float),
             durations=np.asarray(data["phase_durations"], float),
             meshes=meshes, X=np.hstack(X), U=np.hstack(U), lam=np.hstack(lam),
-            J=float(data["J"]), status=str(data["status"]),
+            J=float(data["J"]), X_end=np.asarray(data["X_end"], float),
+            design=json.loads(str(data["design_json"])), status=str(data["status"]),
             stats=json.loads(str(data["stats_json"])), config_text=str(data["config_yaml"]),
             along={k[len("along_"):]: data[k] for k in data if k.startswith("along_")
                    and k != "along_range"},
-            model=json.loads(str(data["model_json"])),
         )
     except KeyError as exc:
         raise SolutionFileError(f"{path}: key {exc.args[0]!r} missing") from None
     except (ValueError, IndexError, TypeError) as exc:
         raise SolutionFileError(f"{path}: inconsistent solution arrays ({exc})") from None
-    if sol.X.shape[1] != sol.grid.n or sol.durations.shape != (P,) or sol.thrust.shape != (P,):
+    if sol.X.shape[1] != sol.grid.n or sol.durations.shape != (P,) or sol.level_values.shape != (P,):
         raise SolutionFileError(f"{path}: array sizes do not match the stored mesh")
     return sol

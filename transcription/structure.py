@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from problems import CruiseModel
 from .mesh import OrbitGrid, interpolate_collocated
 from .nlp import Guess, NLPResult
 
@@ -44,7 +43,7 @@ class Structure:
     Attributes
     ----------
     levels : list of str
-        Thrust level of each arc ("max" or "min").
+        Level of the switched symbol on each arc.
     durations : ndarray, shape (P,)
         Arc lengths (scaled range) in the detection solution.
     switches : list of Switch
@@ -77,7 +76,7 @@ class Structure:
         out = []
         for k, level in enumerate(self.levels):
             sw = self.switches[k]
-            entry = {"thrust": level, "detected_start": float(sw.range),
+            entry = {"level": level, "detected_start": float(sw.range),
                      "detected_duration": float(self.durations[k]),
                      "switch_located_by": sw.located_by}
             if final_durations is not None:
@@ -86,12 +85,15 @@ class Structure:
         return out
 
 
-def _switching_values(model: CruiseModel, res: NLPResult) -> np.ndarray:
+def _switching_values(problem, res: NLPResult) -> np.ndarray:
     n = res.X.shape[1]
-    return np.array(model.switching_function.map(n)(res.X, res.U, res.lam)).ravel()
+    P = np.repeat(np.asarray(res.p, float)[:, None], n, axis=1)
+    return np.array(problem.switching_function.map(n)(res.X, res.U, res.lam, P,
+                                                      res.T_nodes[None, :])).ravel()
 
 
-def locate_switches(grid: OrbitGrid, durations, H_T: np.ndarray) -> list:
+def locate_switches(grid: OrbitGrid, durations, H_T: np.ndarray, low: str = "min",
+                    high: str = "max") -> list:
     """Ranges and directions of the sign changes of H_T around the orbit.
 
     Returns a list of (range, level after the switch, how it was located,
@@ -119,24 +121,25 @@ def locate_switches(grid: OrbitGrid, durations, H_T: np.ndarray) -> list:
         except ValueError:
             root = ra + (rb - ra) * a / (a - b)
             located = "linear interpolation of H_T between grid points"
-        # H_T < 0 calls for T_max (Eq. 35): a change from - to + ends a max arc.
-        to_level = "min" if b > 0 else "max"
+        # H_T < 0 calls for the highest level (Eq. 35): a change from - to + ends its arc.
+        to_level = low if b > 0 else high
         out.append((float(np.mod(root, period)), to_level, located, int(k)))
     return out
 
 
-def structure_from_solution(model: CruiseModel, grid: OrbitGrid, res: NLPResult,
+def structure_from_solution(problem, grid: OrbitGrid, res: NLPResult,
                             min_arc_fraction: float = 0.02,
                             rapid_window_fraction: float = 0.1) -> Structure:
-    """Read the arc structure off a free-thrust solution."""
-    return structure_from_switching(grid, res.durations, _switching_values(model, res), res.T_nodes,
-                                    model.params.T_min, model.params.T_max, min_arc_fraction,
-                                    rapid_window_fraction)
+    """Read the arc structure off a free-switched solution."""
+    low, high = problem.extreme_levels
+    return structure_from_switching(grid, res.durations, _switching_values(problem, res), res.T_nodes,
+                                    problem.levels[low], problem.levels[high], min_arc_fraction,
+                                    rapid_window_fraction, names=(low, high))
 
 
 def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_nodes: np.ndarray,
                              T_min: float, T_max: float, min_arc_fraction: float = 0.02,
-                             rapid_window_fraction: float = 0.1) -> Structure:
+                             rapid_window_fraction: float = 0.1, names=("min", "max")) -> Structure:
     """The arcs from the switching function H_T at the grid points.
 
     Parameters
@@ -144,15 +147,18 @@ def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_node
     H_T : ndarray, shape (n,)
         Switching function at the grid points (costates from multipliers).
     T_nodes : ndarray, shape (n,)
-        The NLP's thrust at the grid points (a cross-check only).
+        The NLP's switched symbol at the grid points (a cross-check only).
+    T_min, T_max : float
+        The lowest and highest level, named names = (low, high).
     """
+    low, high = names
     durations = np.asarray(durations, float)
     period = float(np.sum(durations))
-    sw = locate_switches(grid, durations, H_T)
+    sw = locate_switches(grid, durations, H_T, low, high)
     span = T_max - T_min
     interior = int(np.sum((T_nodes > T_min + 1e-3 * span) & (T_nodes < T_max - 1e-3 * span)))
     if not sw:
-        level = "max" if np.mean(T_nodes) > 0.5 * (T_max + T_min) else "min"
+        level = high if np.mean(T_nodes) > 0.5 * (T_max + T_min) else low
         return Structure([level], np.array([period]),
                          [Switch(0.0, level, level, "no sign change of H_T")], 0.0, period,
                          interior_thrust_points=interior)
@@ -180,8 +186,8 @@ def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_node
                     del sw[j]
                 changed = True
                 break
-    # Start at the switch into the first max arc.
-    starts = [i for i, s in enumerate(sw) if s[1] == "max"] or [0]
+    # Start at the switch into the first arc of the highest level.
+    starts = [i for i, s in enumerate(sw) if s[1] == high] or [0]
     i0 = starts[0]
     sw = sw[i0:] + sw[:i0]
     offset = sw[0][0]
@@ -197,20 +203,26 @@ def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_node
         inner = (r_nodes > edges[k] + 0.1 * ends[k]) & (r_nodes < edges[k + 1] - 0.1 * ends[k])
         if np.any(inner):
             mean = np.mean(T_nodes[inner])
-            if (mean > 0.5 * (T_max + T_min)) != (level == "max"):
+            if (mean > 0.5 * (T_max + T_min)) != (level == high):
                 agrees = False
     return Structure(levels, np.array(ends), switches, float(offset), period, dropped, rapid,
                      interior, agrees)
 
 
-def rotated_guess(grid_from: OrbitGrid, res: NLPResult, structure: Structure,
+def rotated_guess(problem, grid_from: OrbitGrid, res: NLPResult, structure: Structure,
                   grid_to: OrbitGrid) -> Guess:
-    """The detection solution on the multiple-phase grid, starting at switch 0."""
+    """The detection solution on the multiple-phase grid, starting at switch 0.
+
+    A shifted state gains its shift where the rotated range wraps past the period.
+    """
     period = structure.period
     r_to = grid_to.ranges(structure.durations)
+    wrapped = r_to + structure.offset >= period
     r_from = np.mod(r_to + structure.offset, period)
     X = grid_from.interpolate(res.X, res.durations, r_from)
+    X = X + np.outer(problem.shift_vector(), wrapped)
     U = interpolate_collocated(grid_from, res.U, res.durations, r_from)
     lam = interpolate_collocated(grid_from, res.lam, res.durations, r_from)
     mu = -lam * grid_to.weights[None, :] / period
-    return Guess(structure.durations.copy(), X, U, lam_g=mu.ravel(order="F"))
+    return Guess(structure.durations.copy(), X, U, p=np.asarray(res.p, float),
+                 lam_g=mu.ravel(order="F"))

@@ -1,9 +1,11 @@
 """`verify_solution`: a stored direct solution in, a Verification out.
 
 The choices a user should not have to make live here, not in the command:
-the period mode (fixed when the run that wrote the solution held the period)
-and the fall-back from one pass per arc to multiple shooting for strongly
-unstable orbits.
+the period mode (fixed when the run that wrote the solution held the
+period), the fall-back from one pass per arc to multiple shooting for
+strongly unstable orbits, and, when a constraint is active at the solution,
+the direct verification that replaces the indirect one (the paper's
+conditions assume unconstrained smooth controls).
 """
 from __future__ import annotations
 
@@ -12,26 +14,59 @@ import time
 
 import numpy as np
 
-from transcription.analysis import model_of
+from transcription.analysis import diagnostics, expected_H, problem_of
 from transcription.solution import OrbitSolution, load_solution
 from .compare import direct_vs_indirect
 from .hamiltonian import HamiltonianSystem
+from .second_variation import solution_second_variation
 from .shooting import ShootingResult, shoot, shoot_multiple
-from .sufficiency import Verification, verify_orbit
+from .sufficiency import Verification, indirect_applicability, verify_orbit
+from .verdict import verdict_of
 
 PERIOD_MODES = ("auto", "free", "fixed")
 DEFAULT_NODES = 8          # multiple-shooting nodes per arc when single shooting fails
 
 
-def direct_nodes(sol: OrbitSolution, K: int) -> np.ndarray:
-    """y at K equally spaced nodes of every arc of a stored solution, shape (P*K, 2n)."""
+def direct_nodes(sol: OrbitSolution, K: int, problem) -> np.ndarray:
+    """y at K equally spaced nodes of every arc of a stored solution, shape (P*K, n_y)."""
+    from transcription.guess import orbit_end
     from transcription.mesh import interpolate_collocated
     starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
     r = np.concatenate([starts[k] + sol.durations[k] * np.arange(K) / K
                         for k in range(len(sol.durations))])
-    X = sol.grid.interpolate(sol.X, sol.durations, r)
+    X = sol.grid.interpolate(sol.X, sol.durations, r, end=orbit_end(problem, sol))
     lam = interpolate_collocated(sol.grid, sol.lam, sol.durations, r)
-    return np.vstack([X, lam]).T
+    return np.vstack([_augment(problem, sol, X, lam, r)]).T
+
+
+def _augment(problem, sol, X, lam, r):
+    """Stack (x, p, lam, lam_p) rows; lam_p from its boundary value and lam_p' = -H_p."""
+    if not problem.n_p:
+        return np.vstack([X, lam])
+    p = np.array([sol.design[n] for n in problem.design_names])
+    P = np.repeat(p[:, None], np.size(r), axis=1)
+    lam_p = _design_costates(problem, sol, r)
+    return np.vstack([X, P, lam, lam_p])
+
+
+def _design_costates(problem, sol, r) -> np.ndarray:
+    """lam_p(s) = -s_p mayer_p - integral_0^s H_p: from the direct solution's quadrature."""
+    import casadi as ca
+    from transcription.analysis import node_arguments
+    grid = sol.grid
+    H_p = ca.Function("H_p", [problem.x, problem.u, problem.lam, problem.p, problem.T],
+                      [ca.jacobian(problem.H, problem.p).T])
+    X, U, P, T = node_arguments(problem, sol)
+    vals = np.asarray(H_p.map(grid.n)(X, U, sol.lam, P, T)).reshape(problem.n_p, grid.n)
+    s_nodes = grid.ranges(sol.durations)
+    w = grid.weights * grid.dtau_scale(sol.durations)
+    mayer_p = ca.Function("m_p", [problem.p, problem.period_symbol],
+                          [ca.jacobian(problem.mayer, problem.p).T])
+    start = -sol.period * np.asarray(mayer_p(P[:, 0], sol.period)).ravel()
+    out = np.empty((problem.n_p, np.size(r)))
+    for k, s in enumerate(np.atleast_1d(r)):
+        out[:, k] = start - (vals[:, s_nodes < s] @ w[s_nodes < s])
+    return out
 
 
 def is_fixed_period(sol: OrbitSolution, period: str) -> bool:
@@ -42,17 +77,17 @@ def is_fixed_period(sol: OrbitSolution, period: str) -> bool:
 
 def close_orbit(hs: HamiltonianSystem, sol: OrbitSolution, fixed: bool, nodes: int = 0) -> ShootingResult:
     """Shoot from the direct solution: per arc first, then with nodes inside the arcs."""
-    y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
+    pr = hs.problem
+    y0 = _augment(pr, sol, sol.X[:, :1], sol.lam[:, :1], np.array([0.0]))[:, 0]
     period_target = sol.period if fixed else None
     shot = None
     if nodes < 2:
-        shot = shoot(hs, y0, sol.durations, sol.thrust, sol.thrust_levels,
-                     period_target=period_target)
+        shot = shoot(hs, y0, sol.durations, sol.level_values, sol.levels, period_target=period_target)
         if shot.success:
             return shot
     K = nodes if nodes >= 2 else DEFAULT_NODES
     first = shot
-    shot = shoot_multiple(hs, direct_nodes(sol, K), sol.durations, sol.thrust, sol.thrust_levels,
+    shot = shoot_multiple(hs, direct_nodes(sol, K, pr), sol.durations, sol.level_values, sol.levels,
                           K=K, period_target=period_target)
     if not shot.success and first is not None:
         shot.message = f"single shooting: {first.message}; {shot.message}"
@@ -66,6 +101,69 @@ def _not_converged(shot: ShootingResult) -> Verification:
     return Verification(False, shot.message, shot.orbit, report)
 
 
+def active_intervals(problem, sol: OrbitSolution, name: str, side: str, tol: float = 1e-7) -> dict:
+    """Where a path constraint or state bound sits at its limit: the fraction of the
+    period and the intervals [s0, s1] of grid points there."""
+    from transcription.analysis import node_arguments
+    bounds = sol.stats.get("bounds", {})
+    lo, hi = bounds.get(name, problem.path_bounds.get(name, problem.default_bounds.get(name, (None, None))))
+    limit = lo if side == "lower" else hi
+    X, U, P, T = node_arguments(problem, sol)
+    if name in problem.path_names:
+        G = np.asarray(problem.path_function.map(sol.grid.n)(X, U, P, T)).reshape(-1, sol.grid.n)
+        values = G[problem.path_names.index(name)]
+    elif name in problem.state_names:
+        values = X[problem.state_names.index(name)]
+    elif name in problem.control_names:
+        values = U[problem.control_names.index(name)]
+    else:
+        return {"name": f"{name} {side}"}
+    at = np.abs(values - limit) <= tol * max(1.0, abs(limit))
+    s = sol.grid.ranges(sol.durations)
+    w = sol.grid.weights * sol.grid.dtau_scale(sol.durations)
+    runs, start = [], None
+    for k in range(s.size):
+        if at[k] and start is None:
+            start = k
+        if start is not None and (k == s.size - 1 or not at[k + 1]):
+            runs.append([float(s[start]), float(s[k])])
+            start = None
+    return {"name": f"{name} {side}", "fraction_of_period": float(w[at].sum() / sol.period),
+            "intervals": runs}
+
+
+def verify_direct(problem, sol: OrbitSolution, active: list, fixed: bool) -> Verification:
+    """The verification of a solution with active constraints: the indirect conditions do
+    not apply; the necessary conditions and the reduced Hessian on the active-constraint
+    null space, on the stored mesh and a refined one, are what is left."""
+    bounds = {k: tuple(v) for k, v in sol.stats.get("bounds", {}).items()}
+    d = diagnostics(problem, sol)
+    where = [active_intervals(problem, sol, *a.rsplit(" ", 1)) for a in active]
+    sv = solution_second_variation(problem, sol, bounds, sol.stats.get("solver"))
+    resolved = all(r["status"] == "optimal" for r in sv["resolves"])
+    necessary = []
+    if not fixed and abs(d.H_minus_J) > 1e-6 * max(abs(sol.J), 1.0):
+        necessary.append(f"transversality fails (H - H_free = {d.H_minus_J:.3e})")
+    if not d.switching_sign_ok:
+        necessary.append("the switching function changes sign inside an arc (Pontryagin)")
+    if sv["negative"]:
+        necessary.append("the direct second variation on the active-constraint null space has a "
+                         f"descent direction (scaled eigenvalue {sv['lowest_scaled_eigenvalue'][-1]:.3e}, "
+                         "converged on two meshes)")
+    why = [f"{a['name']} is active ({100 * a.get('fraction_of_period', 0):.1f} % of the period)"
+           for a in where] + ["the paper's conditions assume smooth unconstrained controls and "
+                              "bang-bang switches"]
+    verdict, reason = verdict_of(resolved, "the direct re-solve failed", necessary, [], why,
+                                 sv["positive"])
+    report = {"converged": resolved, "message": "direct verification (active constraints)",
+              "basis": "direct", "indirect_conditions_apply": False, "not_applicable": why,
+              "active_constraints": where, "J": sol.J, "period": sol.period, "design": dict(sol.design),
+              "H_minus_J": d.H_minus_J, "H_expected": expected_H(problem, sol),
+              "H_variation": d.H_variation, "switching_law_holds": d.switching_sign_ok,
+              "direct_second_variation": sv, "verdict": verdict, "reason": reason}
+    return Verification(resolved, report["message"], None, report)
+
+
 def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
                     direct_check: bool = True) -> Verification:
     """Close a stored orbit by shooting and run the sufficiency tests on it.
@@ -77,34 +175,46 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         Multiple shooting with this many nodes per arc from the start (0: per arc,
         falling back to 8 nodes per arc when that fails).
     period : {"auto", "free", "fixed"}
-        Verify as a free-period orbit (H = J) or at the stored period; auto is fixed
+        Verify as a free-period orbit (H = H_free) or at the stored period; auto is fixed
         when the run that wrote the solution held the period.
     direct_check : bool
         Also run the direct second-variation test.
 
-    Raises SolutionFileError or ModelIdentityError for a file that cannot be read or
-    whose model cannot be rebuilt exactly.
+    Raises SolutionFileError or ProblemIdentityError for a file that cannot be read or
+    whose problem cannot be rebuilt exactly.
     """
     t0 = time.perf_counter()
     path = os.fspath(solution) if isinstance(solution, (str, os.PathLike)) else None
     sol = load_solution(path) if path is not None else solution
     fixed = is_fixed_period(sol, period)
-    hs = HamiltonianSystem(model_of(sol, path or "solution"))
-    shot = close_orbit(hs, sol, fixed, nodes)
-    if not shot.success:
-        return _not_converged(shot)
-    ver = verify_orbit(hs, shot, free_period=not fixed, direct_check=direct_check)
+    problem = problem_of(sol, path or "solution")
+    active = sol.stats.get("active_bounds", [])
+    if active:
+        ver = verify_direct(problem, sol, active, fixed)
+    else:
+        guess = np.mean(sol.U, axis=1) if problem.n_u else None
+        hs = HamiltonianSystem(problem, control_guess=guess)
+        shot = close_orbit(hs, sol, fixed, nodes)
+        if not shot.success:
+            return _not_converged(shot)
+        ver = verify_orbit(hs, shot, free_period=not fixed, direct_check=direct_check,
+                           not_applicable=indirect_applicability(hs))
+        _compare(hs, sol, shot, ver)
     rep = ver.report
     rep["period_mode"] = "fixed" if fixed else "free"
     if fixed:
         rep["reason"] += " (as a fixed-period orbit: H = J is not required)"
+    rep["seconds"] = time.perf_counter() - t0
+    if path is not None:
+        rep["solution"] = os.path.abspath(path)
+    return ver
+
+
+def _compare(hs, sol, shot, ver) -> None:
+    rep = ver.report
     d = rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
     if d["states"] > 1e-3 or d["costates"] > 1e-1:
         # Shooting may converge to another extremal than the one stored; say so.
         rep.setdefault("warnings", []).append(
             f"the verified orbit is not the stored one (relative differences: states "
             f"{d['states']:.2e}, costates {d['costates']:.2e}); the verdict is about the verified orbit")
-    rep["seconds"] = time.perf_counter() - t0
-    if path is not None:
-        rep["solution"] = os.path.abspath(path)
-    return ver

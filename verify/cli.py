@@ -22,47 +22,82 @@ def _fmt(v, spec=".3e"):
     return "-" if v is None else format(v, spec)
 
 
-def format_table(rep: dict) -> str:
+def _condition_rows(rep: dict) -> list:
     c = rep["conditions"]
-    mark = lambda ok: "pass" if ok else "FAIL"
     fo = c["first_order"]
-    ev = ", ".join(f"{re:.6g}{im:+.2e}j" if abs(im) > 1e-14 else f"{re:.6g}" for re, im in rep["eigenvalues"])
     rows = [
         ("shooting", f"{rep['message']} in {rep['shooting_iterations']} iterations", rep["converged"]),
         ("(i) first order", f"closure {_fmt(fo['closure'])}, switch {_fmt(fo['switch_residual'])}, "
                             f"H-J {_fmt(rep['H_minus_J'])}, H var {_fmt(fo['H_variation'])}, "
                             f"switching law {'holds' if fo['switching_law_holds'] else 'violated'}",
          fo["pass"]),
-        ("(i) Legendre-Clebsch", f"min H_CLCL {c['legendre_clebsch']['min_H_CL_CL']:.4g}",
+        ("(i) Legendre-Clebsch", f"min H_uu {c['legendre_clebsch']['min_H_CL_CL']:.4g}",
          c["legendre_clebsch"]["pass"]),
-        ("(ii) Riccati", (f"P0 from {c['riccati']['chosen']}: min sigma(X1) "
-                          f"{_fmt(c['riccati']['min_sigma_X1'])}, max |P| "
-                          f"{_fmt(c['riccati']['max_norm_P'], '.4g')}, det sign changes "
-                          f"{c['riccati']['det_sign_changes']}") if c["riccati"]["chosen"] else
-         f"no real symmetric P(0) among {c['riccati']['candidates_tried']} invariant subspaces",
-         c["riccati"]["pass"]),
+    ]
+    if not rep.get("indirect_conditions_apply", True):
+        return rows + [("(ii)-(v)", "do not apply: " + "; ".join(rep["not_applicable"]), None)]
+    ric = c["riccati"]
+    rows += [
+        ("(ii) Riccati", (f"P0 from {ric['chosen']}: min sigma(X1) {_fmt(ric['min_sigma_X1'])}, max |P| "
+                          f"{_fmt(ric['max_norm_P'], '.4g')}, det sign changes {ric['det_sign_changes']}")
+         if ric["chosen"] else f"no real symmetric P(0) among {ric['candidates_tried']} invariant subspaces",
+         ric["pass"]),
         ("(iii) unit circle", f"min ||mu|-1| {_fmt(c['eigenvalues_off_unit_circle']['min_distance_to_unit_circle'])}, "
-                              f"unity pair |mu-1| {_fmt(rep['conditions']['eigenvalues_off_unit_circle']['unity_pair_deviation'])}, "
+                              f"unity pair |mu-1| {_fmt(c['eigenvalues_off_unit_circle']['unity_pair_deviation'])}, "
                               f"dr_p/dH {rep['d_period_d_H']:.4g}", c["eigenvalues_off_unit_circle"]["pass"]),
         ("(iv) distinct", f"min separation {_fmt(c['eigenvalues_distinct']['min_separation'])}",
          c["eigenvalues_distinct"]["pass"]),
         ("(v) J_riri", ", ".join(f"{v:.5g}" for v in c["switch_curvature"]["values"]) or "-",
          c["switch_curvature"]["pass"]),
     ]
+    return rows
+
+
+def _direct_line(dsv: dict) -> str:
+    state = 'positive definite' if dsv['positive'] else 'descent direction' if dsv['negative'] else 'undecided'
+    return (f"direct second variation: lowest scaled eigenvalue of the reduced Hessian "
+            f"{', '.join(f'{v:.4g}' for v in dsv['lowest_scaled_eigenvalue'])} on "
+            f"{' and '.join(str(m['n_points']) + ' points' for m in dsv['meshes'])} ({state})")
+
+
+def _design_line(rep: dict) -> list:
+    return [f"design: {', '.join(f'{k} = {v:.10g}' for k, v in rep['design'].items())}"] \
+        if rep.get("design") else []
+
+
+def format_direct_table(rep: dict) -> str:
+    """The report of a solution with active constraints (direct verification only)."""
+    lines = [f"J = {rep['J']:.15g}   period = {rep['period']:.15g}"] + _design_line(rep)
+    lines += [f"active: {a['name']} on {100 * a.get('fraction_of_period', 0):.1f} % of the period, "
+              f"at {', '.join(f'[{i:.6g}, {j:.6g}]' for i, j in a.get('intervals', []))}"
+              for a in rep["active_constraints"]]
+    lines += [f"H - H_free {rep['H_minus_J']:.3e}, H variation {rep['H_variation']:.3e}, switching law "
+              f"{'holds' if rep['switching_law_holds'] else 'violated'}",
+              "indirect conditions (i)-(v): do not apply (" + "; ".join(rep["not_applicable"]) + ")",
+              _direct_line(rep["direct_second_variation"])]
+    lines += ["", f"verdict: {rep['verdict']}  ({rep['reason']})"]
+    return "\n".join(lines)
+
+
+def format_table(rep: dict) -> str:
+    if rep.get("basis") == "direct":
+        return format_direct_table(rep)
+    mark = lambda ok: "n/a " if ok is None else ("pass" if ok else "FAIL")
+    rows = _condition_rows(rep)
     w = max(len(r[0]) for r in rows)
-    lines = [f"J = {rep['J']:.15g} lb/ft   H = {rep['H']:.15g}   r_p = {rep['period']:.15g}",
-             f"switch ranges {rep['switch_ranges']}",
-             f"monodromy eigenvalues: {ev}",
-             f"symplectic defect {rep['symplectic_defect']:.2e} (relative to |Phi|^2: "
-             f"{rep['symplectic_defect_relative']:.1e}), flow-eigenvector defect "
-             f"{rep['flow_eigenvector_defect']:.2e}", ""]
+    lines = [f"J = {rep['J']:.15g}   H = {rep['H']:.15g}   r_p = {rep['period']:.15g}"] + _design_line(rep)
+    lines.append(f"switch ranges {rep['switch_ranges']}")
+    if rep.get("indirect_conditions_apply", True):
+        ev = ", ".join(f"{re:.6g}{im:+.2e}j" if abs(im) > 1e-14 else f"{re:.6g}"
+                       for re, im in rep["eigenvalues"])
+        lines += [f"monodromy eigenvalues: {ev}",
+                  f"symplectic defect {rep['symplectic_defect']:.2e} (relative to |Phi|^2: "
+                  f"{rep['symplectic_defect_relative']:.1e}), flow-eigenvector defect "
+                  f"{rep['flow_eigenvector_defect']:.2e}"]
+    lines.append("")
     lines += [f"{name:<{w}}  {mark(ok)}  {text}" for name, text, ok in rows]
-    dsv = rep.get("direct_second_variation")
-    if dsv:
-        lines += [f"direct second variation: lowest scaled eigenvalue of the reduced Hessian "
-                  f"{', '.join(f'{v:.4g}' for v in dsv['lowest_scaled_eigenvalue'])} on "
-                  f"{' and '.join(str(m['n_points']) + ' points' for m in dsv['meshes'])}"
-                  f" ({'positive definite' if dsv['positive'] else 'descent direction' if dsv['negative'] else 'undecided'})"]
+    if rep.get("direct_second_variation"):
+        lines.append(_direct_line(rep["direct_second_variation"]))
     if "direct_vs_indirect" in rep:
         d = rep["direct_vs_indirect"]
         lines += ["", f"direct vs indirect (relative): J {d['J']:.2e}, period {d['period']:.2e}, "
@@ -115,7 +150,7 @@ def _main(argv) -> int:
 
 
 def _run(sol, args, out: str) -> int:
-    from transcription.solution import ModelIdentityError
+    from problems import ProblemIdentityError as ModelIdentityError
     from .api import verify_solution
     try:
         ver = verify_solution(sol, nodes=args.nodes, period=args.period)

@@ -5,7 +5,7 @@ import numpy as np
 
 from transcription.solution import OrbitSolution
 from .flow import DenseOrbit
-from .hamiltonian import HamiltonianSystem, N_X
+from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit
 
 
@@ -43,10 +43,13 @@ def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
     p = sol.grid.phase_index
     r_nodes_i = si[p] + (r_nodes_d - sd[p]) * orbit.durations[p] / sol.durations[p]
     Y, Yn = indirect_at(hs, orbit, r, r_nodes_i, dense=dense)
-    Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r))
-    state_rel = np.max(np.abs(Xd - Y[:N_X]), axis=1) / np.max(np.abs(Y[:N_X]), axis=1)
-
-    costate_rel = np.max(np.abs(sol.lam - Yn[N_X:]), axis=1) / np.max(np.abs(Yn[N_X:]), axis=1)
+    from transcription.guess import orbit_end
+    pr = hs.problem
+    n_x, n = pr.n_x, hs.n_x
+    Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r), end=orbit_end(pr, sol))
+    state_rel = np.max(np.abs(Xd - Y[:n_x]), axis=1) / np.maximum(np.max(np.abs(Y[:n_x]), axis=1), 1e-300)
+    lam_i = Yn[n:n + n_x]
+    costate_rel = np.max(np.abs(sol.lam - lam_i), axis=1) / np.maximum(np.max(np.abs(lam_i), axis=1), 1e-300)
 
     sw_d = np.cumsum(sol.durations)[:-1]
     sw_i = np.cumsum(orbit.durations)[:-1]
@@ -56,8 +59,7 @@ def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
         "switch_ranges": float(np.max(np.abs(sw_d - sw_i)) / period_i) if sw_i.size else 0.0,
         "arc_lengths": float(np.max(np.abs(sol.durations - orbit.durations) / orbit.durations)),
         "states": float(np.max(state_rel)),
-        "states_by_component": {n: float(v) for n, v in zip(("h_bar", "M", "gamma"), state_rel)},
+        "states_by_component": {k: float(v) for k, v in zip(pr.state_names, state_rel)},
         "costates": float(np.max(costate_rel)),
-        "costates_by_component": {n: float(v) for n, v in
-                                  zip(("lam_h", "lam_M", "lam_gamma"), costate_rel)},
+        "costates_by_component": {f"lam_{k}": float(v) for k, v in zip(pr.state_names, costate_rel)},
     }

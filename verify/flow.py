@@ -12,7 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from transcription.interrupt import check as check_interrupt
-from .hamiltonian import HamiltonianSystem, N_Y
+from .hamiltonian import HamiltonianSystem
 
 DEFAULT_RTOL = 3e-14
 DEFAULT_ATOL = 3e-14
@@ -28,8 +28,10 @@ def _cvodes_variational(hs: HamiltonianSystem):
     I = getattr(hs, "_cvodes_variational", None)
     if I is None:
         import casadi as ca
-        z = ca.SX.sym("z", 2 * N_Y + N_Y * N_Y + 1)
-        p = ca.SX.sym("p", 2)            # (T, arc length): integrate over [0, 1]
+        N_Y = hs.n_y
+        kind = ca.SX if hs.elimination != "newton" else ca.MX
+        z = kind.sym("z", 2 * N_Y + N_Y * N_Y + 1)
+        p = kind.sym("p", 2)            # (T, arc length): integrate over [0, 1]
         ode = p[1] * hs.variational_with_cost(z, p[0])
         I = ca.integrator("variational", "cvodes", {"x": z, "p": p, "ode": ode}, 0.0, 1.0,
                           {"abstol": CVODES_TOL, "reltol": CVODES_TOL,
@@ -45,13 +47,13 @@ class ArcResult:
 
     Attributes
     ----------
-    y : ndarray, shape (6,)
+    y : ndarray, shape (n_y,)
         State-costate at the end of the arc.
     cost : float
         Integral of the running cost over the arc (lb/ft times scaled range).
-    Phi : ndarray, shape (6, 6) or None
+    Phi : ndarray, shape (n_y, n_y) or None
         Transition matrix of the arc (no jumps inside an arc).
-    cost_y : ndarray, shape (6,) or None
+    cost_y : ndarray, shape (n_y,) or None
         Sensitivity of `cost` to the arc's initial y.
     nfev : int
     dense : callable or None
@@ -90,6 +92,7 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
     output are asked for.
     """
     check_interrupt()
+    N_Y = hs.n_y
     y0 = np.asarray(y0, dtype=float)
     if method is None:
         wants_cvodes = getattr(hs, "integrator", "dop853") == "cvodes"
@@ -140,21 +143,23 @@ class DenseOrbit:
     end of the previous arc.  With nodes (orbit.nodes, K per arc) every piece
     starts at its own node, so a strongly unstable orbit is never integrated
     over more than 1/K of an arc.  Calling it with ranges r in [0, r_p] gives
-    y(r), shape (6, len(r)); at a piece boundary the piece that starts there wins.
+    y(r), shape (n_y, len(r)); at a piece boundary the piece that starts there wins.
 
     Attributes
     ----------
     pieces : list of dict
         arc, r0, length, dense, y_start, y_end, cost.
-    ends : list of ndarray (6,)
+    ends : list of ndarray (n_y,)
         y at the end of each arc (its last piece).
     costs : list of float
         Integral of the running cost over each arc.
     continuity_defect : float
-        max |y_end of a piece - y_start of the next| around the orbit (the closure).
+        max |y_end of a piece - y_start of the next| around the orbit (the closure; the
+        last piece ends at y(0) plus the shift of the shifted states).
     """
 
     def __init__(self, hs: HamiltonianSystem, orbit):
+        self.n_y = hs.n_y
         durations = np.asarray(orbit.durations, float)
         P = durations.size
         starts = np.concatenate([[0.0], np.cumsum(durations)])
@@ -165,7 +170,7 @@ class DenseOrbit:
             k, i = divmod(j, K)
             L = durations[k] / K
             y_start = orbit.nodes[j] if K > 1 or getattr(orbit, "nodes", None) is not None else y
-            arc = integrate_arc(hs, y_start, orbit.thrust[k], L, dense=True)
+            arc = integrate_arc(hs, y_start, orbit.level_values[k], L, dense=True)
             self.pieces.append({"arc": k, "r0": starts[k] + i * L, "length": L, "dense": arc.dense,
                                 "y_start": np.asarray(y_start, float), "y_end": arc.y,
                                 "cost": arc.cost})
@@ -174,14 +179,14 @@ class DenseOrbit:
         self.ends = [p["y_end"] for j, p in enumerate(self.pieces)
                      if j == len(self.pieces) - 1 or self.pieces[j + 1]["arc"] != p["arc"]]
         self.costs = [sum(p["cost"] for p in self.pieces if p["arc"] == k) for k in range(P)]
-        nxt = [p["y_start"] for p in self.pieces[1:]] + [np.asarray(orbit.y0, float)]
+        nxt = [p["y_start"] for p in self.pieces[1:]] + [np.asarray(orbit.y0, float) + hs.y_shift]
         self.continuity_defect = float(max(np.max(np.abs(p["y_end"] - q))
                                            for p, q in zip(self.pieces, nxt)))
         self.y_end = self.pieces[-1]["y_end"]
 
     def __call__(self, r) -> np.ndarray:
         r = np.atleast_1d(np.asarray(r, float))
-        out = np.empty((N_Y, r.size))
+        out = np.empty((self.n_y, r.size))
         # Each range goes to the last piece starting at or before it (so the end of the
         # period, and any rounding past it, lands on the last piece).
         r0 = np.array([p["r0"] for p in self.pieces])
@@ -189,5 +194,5 @@ class DenseOrbit:
         for j in np.unique(which):
             p = self.pieces[j]
             mask = which == j
-            out[:, mask] = p["dense"](np.clip(r[mask] - p["r0"], 0.0, p["length"]))[:N_Y]
+            out[:, mask] = p["dense"](np.clip(r[mask] - p["r0"], 0.0, p["length"]))[:self.n_y]
         return out

@@ -1,9 +1,12 @@
-"""The state-costate (Hamiltonian) system of a cruise model, by AD from its H.
+"""The state-costate (Hamiltonian) system of a PeriodicProblem, by AD from its H.
 
-y = (x, lam) with x = [h_bar, M, gamma] and lam = [lam_h, lam_M, lam_gamma].
-C_L is eliminated through H_CL = 0.  H is quadratic in C_L (the drag polar
-is), which is checked symbolically, so one Newton step from C_L = 0 gives the
-minimizer exactly.  On each bang-bang arc T is a constant, and
+y = (x, p, lam, lam_p): the states, the design parameters as states with zero
+dynamics, and their costates.  The smooth controls are eliminated through
+H_u = 0: in closed form when H is quadratic in u (checked; one exact Newton
+step from u = 0, as for the cruise's drag polar), otherwise by Newton's
+method inside the right-hand side, with derivatives by the implicit
+function theorem (CasADi's rootfinder).  On each arc the switched symbol T
+is a constant, and
 
     y' = K H_y(y)^T,    K = [[0, I], [-I, 0]]
 
@@ -14,105 +17,15 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from problems import CruiseModel
-
-N_X = 3
-N_Y = 6
+from problems import PeriodicProblem
 
 
-def symplectic_K(n: int = N_X) -> np.ndarray:
+def symplectic_K(n: int) -> np.ndarray:
     """The fundamental symplectic matrix [[0, I], [-I, 0]], shape (2n, 2n)."""
     K = np.zeros((2 * n, 2 * n))
     K[:n, n:] = np.eye(n)
     K[n:, :n] = -np.eye(n)
     return K
-
-
-class HamiltonianSystem:
-    """Reduced Hamiltonian H(y, T) and its derivatives as CasADi Functions.
-
-    Attributes (all casadi.Function unless stated)
-    ----------
-    rhs : (y[6], T) -> y'[6]
-    jac : (y[6], T) -> K H_yy [6x6]
-    variational : (z[42], T) -> z'[42] where z = [y; vec(Phi)] (column-major)
-    H : (y, T) -> H
-    H_T : (y) -> switching function dH/dT
-    H_T_grad : (y) -> dH_T/dy [1x6]
-    H_yy : (y, T) -> Hessian of the reduced Hamiltonian [6x6]
-    control : (y) -> C_L(y)
-    H_uu : (y, T) -> Legendre-Clebsch value H_{C_L C_L}
-    ell : (y, T) -> running cost (lb/ft)
-    f : (y, T) -> x'[3];  f_x : (y, T) -> [3x3];  ell_x : (y, T) -> [1x3]
-    """
-
-    def __init__(self, model: CruiseModel):
-        self.model = model
-        x, u, lam, T = model.x, model.u, model.lam, model.T
-        H_full = model.H
-        H_u = ca.gradient(H_full, u)
-        H_uu = ca.jacobian(H_u, u)
-        if not ca.jacobian(H_uu, u).is_zero() and not _numerically_zero(ca.jacobian(H_uu, u),
-                                                                       [x, u, lam, T]):
-            raise ValueError("H is not quadratic in the control: closed-form elimination fails")
-        at_zero = lambda e: ca.substitute(e, u, ca.DM.zeros(u.shape))
-        u_star = -at_zero(H_u) / at_zero(H_uu)
-        y = ca.vertcat(x, lam)
-        H = ca.substitute(H_full, u, u_star)
-        H_y = ca.gradient(H, y)
-        K = ca.DM(symplectic_K())
-        F = ca.mtimes(K, H_y)
-        A = ca.jacobian(F, y)
-        Phi = ca.SX.sym("Phi", N_Y, N_Y)
-        z = ca.vertcat(y, ca.vec(Phi))
-        H_T = ca.jacobian(H, T)
-        f = ca.substitute(model.f, u, u_star)
-        ell = ca.substitute(model.ell, u, u_star)
-        self._y, self._T = y, T
-        self.ell_y = ca.Function("ell_y", [y, T], [ca.jacobian(ell, y)], ["y", "T"], ["ell_y"])
-        self.rhs = ca.Function("hamiltonian_rhs", [y, T], [F], ["y", "T"], ["dy"])
-        self.jac = ca.Function("K_H_yy", [y, T], [A], ["y", "T"], ["A"])
-        self.variational = ca.Function(
-            "variational_rhs", [z, T], [ca.vertcat(F, ca.vec(ca.mtimes(A, Phi)))], ["z", "T"], ["dz"])
-        # Augmented flows for shooting: the cost quadrature q' = ell rides along,
-        # and with the variational equation also its sensitivity q_y' = ell_y Phi.
-        ell_y = ca.jacobian(ell, y)
-        q_y = ca.SX.sym("q_y", N_Y)
-        q = ca.SX.sym("q")
-        self.rhs_with_cost = ca.Function("rhs_with_cost", [ca.vertcat(y, q), T],
-                                         [ca.vertcat(F, ell)])
-        zc = ca.vertcat(y, ca.vec(Phi), q, q_y)
-        self.variational_with_cost = ca.Function(
-            "variational_with_cost", [zc, T],
-            [ca.vertcat(F, ca.vec(ca.mtimes(A, Phi)), ell, ca.mtimes(ell_y, Phi).T)])
-        self.H = ca.Function("H", [y, T], [H], ["y", "T"], ["H"])
-        self.H_T = ca.Function("H_T", [y], [H_T], ["y"], ["H_T"])
-        self.H_T_grad = ca.Function("H_T_grad", [y], [ca.jacobian(H_T, y)], ["y"], ["dH_T"])
-        self.H_y = ca.Function("H_y", [y, T], [H_y.T], ["y", "T"], ["H_y"])
-        self.H_yy = ca.Function("H_yy", [y, T], [ca.hessian(H, y)[0]], ["y", "T"], ["H_yy"])
-        self.control = ca.Function("C_L", [y], [u_star], ["y"], ["C_L"])
-        self.H_uu = ca.Function("H_uu", [y, T], [ca.substitute(H_uu, u, u_star)], ["y", "T"], ["H_uu"])
-        self.ell = ca.Function("ell", [y, T], [ell], ["y", "T"], ["ell"])
-        self.f = ca.Function("f", [y, T], [f], ["y", "T"], ["f"])
-        self.f_x = ca.Function("f_x", [y, T], [ca.substitute(ca.jacobian(model.f, x), u, u_star)],
-                               ["y", "T"], ["f_x"])
-        self.ell_x = ca.Function("ell_x", [y, T], [ca.substitute(ca.jacobian(model.ell, x), u, u_star)],
-                                 ["y", "T"], ["ell_x"])
-        self.K = symplectic_K()
-        self.integrator = "dop853"   # or "cvodes" (verify/flow.py)
-
-    # Numeric conveniences (numpy in, numpy out).
-    def dy(self, y, T) -> np.ndarray:
-        return np.asarray(self.rhs(y, T)).ravel()
-
-    def hamiltonian(self, y, T) -> float:
-        return float(self.H(y, T))
-
-    def switching(self, y) -> float:
-        return float(self.H_T(y))
-
-    def switching_gradient(self, y) -> np.ndarray:
-        return np.asarray(self.H_T_grad(y)).ravel()
 
 
 def _numerically_zero(expr, syms, trials: int = 5) -> bool:
@@ -123,3 +36,145 @@ def _numerically_zero(expr, syms, trials: int = 5) -> bool:
         if np.max(np.abs(np.asarray(fun(*args)))) > 1e-12:
             return False
     return True
+
+
+def is_quadratic_in(H, u, syms) -> bool:
+    if u.numel() == 0:
+        return True
+    third = ca.jacobian(ca.vec(ca.hessian(H, u)[0]), u)
+    return third.is_zero() or _numerically_zero(third, syms)
+
+
+class HamiltonianSystem:
+    """Reduced Hamiltonian H(y, T) and its derivatives as CasADi Functions.
+
+    Attributes
+    ----------
+    n_x, n_y : int
+        Size of the (augmented) state (x, p) and of y = (x, p, lam, lam_p).
+    elimination : {"closed form", "newton", "none"}
+    rhs : (y, T) -> y'
+    jac : (y, T) -> K H_yy
+    variational : (z, T) -> z' with z = [y; vec(Phi)] (column-major)
+    rhs_with_cost, variational_with_cost : the same with the cost quadrature (and its
+        sensitivity) riding along
+    H : (y, T) -> H;  H_T : (y) -> dH/dT;  H_T_grad : (y) -> dH_T/dy
+    H_y : (y, T) -> H_y;  control : (y, T) -> u*(y);  H_uu : (y, T) -> H_uu at u*
+    ell, f, f_x, ell_x : the running cost, the (augmented) dynamics and their x-Jacobians
+    """
+
+    def __init__(self, problem: PeriodicProblem, control_guess=None):
+        self.problem = problem
+        pr = problem
+        self.n_x = pr.n_x + pr.n_p
+        self.n_y = 2 * self.n_x
+        self.n_design = pr.n_p
+        self.lam_p = ca.SX.sym("lam_p", pr.n_p)
+        self._x = ca.vertcat(pr.x, pr.p)
+        self._lam = ca.vertcat(pr.lam, self.lam_p)
+        self._y = ca.vertcat(self._x, self._lam)
+        self._f = ca.vertcat(pr.f, ca.SX.zeros(pr.n_p))
+        self._H = pr.ell + ca.dot(self._lam, self._f)
+        self.K = symplectic_K(self.n_x)
+        syms = [self._y, pr.u, pr.T]
+        if is_quadratic_in(self._H, pr.u, syms):
+            self._closed_form()
+        else:
+            self._newton(control_guess)
+        self.integrator = "dop853"   # or "cvodes" (verify/flow.py)
+        shift = np.concatenate([pr.shift_vector(), np.zeros(pr.n_p)])
+        self.y_shift = np.concatenate([shift, np.zeros(self.n_x)])
+
+    # -- control elimination --------------------------------------------------------------
+    def _closed_form(self):
+        pr, H, u = self.problem, self._H, self.problem.u
+        self.elimination = "closed form" if pr.n_u else "none"
+        if pr.n_u:
+            at_zero = lambda e: ca.substitute(e, u, ca.DM.zeros(u.shape))
+            H_u, H_uu = ca.gradient(H, u), ca.hessian(H, u)[0]
+            # One Newton step from u = 0 is exact for a quadratic H.
+            u_star = -at_zero(H_u) / at_zero(H_uu) if pr.n_u == 1 else \
+                -ca.solve(at_zero(H_uu), at_zero(H_u))
+        else:
+            u_star = ca.SX(0, 1)
+        sub = lambda e: ca.substitute(e, u, u_star) if pr.n_u else e
+        self._build(sub, u_star, ca.SX, [self._y, pr.T])
+
+    def _newton(self, control_guess):
+        """u*(y, T) by Newton's method on H_u = 0 inside every evaluation."""
+        pr, H, u = self.problem, self._H, self.problem.u
+        self.elimination = "newton"
+        G = ca.Function("H_u", [u, ca.vertcat(self._y, pr.T)], [ca.gradient(H, u)])
+        rf = ca.rootfinder("u_star", "newton", G, {"abstol": 1e-14, "max_iter": 50,
+                                                    "error_on_fail": True})
+        y, T = ca.MX.sym("y", self.n_y), ca.MX.sym("T")
+        guess = np.zeros(pr.n_u) if control_guess is None else np.asarray(control_guess, float)
+        u_star = rf(ca.DM(guess), ca.vertcat(y, T))
+        exprs = {"y": y, "T": T}
+
+        def sub(e):
+            # Evaluate an SX expression of (y, u, T) at the MX u*(y, T).
+            f = ca.Function("e", [self._y, u, pr.T], [e])
+            return f(exprs["y"], u_star, exprs["T"])
+        self._build(sub, u_star, ca.MX, [y, T], mx_symbols=(y, T))
+
+    def _build(self, sub, u_star, kind, args, mx_symbols=None):
+        """Every function of the reduced system, from the full expressions and u*."""
+        pr = self.problem
+        y, T = mx_symbols if mx_symbols is not None else (self._y, pr.T)
+        Kc = ca.DM(self.K)
+        # Envelope theorem: at u* the total y-gradient is the partial one (H_u = 0).
+        H_y = sub(ca.gradient(self._H, self._y))
+        F = ca.mtimes(Kc, H_y)
+        A = ca.jacobian(F, y)
+        H_red = sub(self._H)
+        ell = sub(pr.ell)
+        H_T = sub(ca.jacobian(self._H, pr.T))
+        Phi = kind.sym("Phi", self.n_y, self.n_y)
+        q = kind.sym("q")
+        ell_y = ca.jacobian(ell, y)
+        self.rhs = ca.Function("hamiltonian_rhs", [y, T], [F], ["y", "T"], ["dy"])
+        self.jac = ca.Function("K_H_yy", [y, T], [A], ["y", "T"], ["A"])
+        self.variational = ca.Function("variational_rhs", [ca.vertcat(y, ca.vec(Phi)), T],
+                                       [ca.vertcat(F, ca.vec(ca.mtimes(A, Phi)))], ["z", "T"], ["dz"])
+        self.rhs_with_cost = ca.Function("rhs_with_cost", [ca.vertcat(y, q), T], [ca.vertcat(F, ell)])
+        zc = ca.vertcat(y, ca.vec(Phi), q, kind.sym("q_y", self.n_y))
+        self.variational_with_cost = ca.Function(
+            "variational_with_cost", [zc, T],
+            [ca.vertcat(F, ca.vec(ca.mtimes(A, Phi)), ell, ca.mtimes(ell_y, Phi).T)])
+        self.H = ca.Function("H", [y, T], [H_red], ["y", "T"], ["H"])
+        self.H_T = ca.Function("H_T", [y, T], [H_T], ["y", "T"], ["H_T"])
+        self.H_T_grad = ca.Function("H_T_grad", [y, T], [ca.jacobian(H_T, y)], ["y", "T"], ["dH_T"])
+        self.H_y = ca.Function("H_y", [y, T], [H_y.T], ["y", "T"], ["H_y"])
+        self.control = ca.Function("control", [y, T], [u_star], ["y", "T"], ["u"])
+        self.control_depends_on_level = bool(pr.n_u and pr.switched and not ca.jacobian(
+            u_star, T if mx_symbols is not None else pr.T).is_zero())
+        H_uu = sub(ca.hessian(self._H, pr.u)[0]) if pr.n_u else kind(0, 0)
+        self.H_uu = ca.Function("H_uu", [y, T], [H_uu], ["y", "T"], ["H_uu"])
+        self.ell = ca.Function("ell", [y, T], [ell], ["y", "T"], ["ell"])
+        self.f = ca.Function("f", [y, T], [sub(self._f)], ["y", "T"], ["f"])
+        self.f_x = ca.Function("f_x", [y, T], [sub(ca.jacobian(self._f, self._x))], ["y", "T"], ["f_x"])
+        self.ell_x = ca.Function("ell_x", [y, T], [sub(ca.jacobian(pr.ell, self._x))], ["y", "T"],
+                                 ["ell_x"])
+
+    # -- numeric conveniences (numpy in, numpy out) --------------------------------------
+    def dy(self, y, T) -> np.ndarray:
+        return np.asarray(self.rhs(y, T)).ravel()
+
+    def hamiltonian(self, y, T) -> float:
+        return float(self.H(y, T))
+
+    def switching(self, y, T=0.0) -> float:
+        return float(self.H_T(y, T))
+
+    def switching_gradient(self, y, T=0.0) -> np.ndarray:
+        return np.asarray(self.H_T_grad(y, T)).ravel()
+
+    def min_H_uu(self, Y: np.ndarray, T: float) -> np.ndarray:
+        """Smallest eigenvalue of H_uu at each column of Y (inf without controls)."""
+        m = Y.shape[1]
+        n_u = self.problem.n_u
+        if n_u == 0:
+            return np.full(m, np.inf)
+        H = np.asarray(self.H_uu.map(m)(Y, T)).reshape(n_u, m, n_u, order="F")
+        return np.array([np.linalg.eigvalsh(H[:, k, :]).min() for k in range(m)])

@@ -17,16 +17,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .flow import integrate_arc
-from .hamiltonian import HamiltonianSystem, N_Y
+from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit
 
 
 def jump_matrix(hs: HamiltonianSystem, y: np.ndarray, T_before: float, T_after: float) -> np.ndarray:
-    """Transition matrix across a thrust switch at y, shape (6, 6)."""
+    """Transition matrix across a switch of the switched symbol at y, shape (n_y, n_y)."""
     ydot_m = hs.dy(y, T_before)
     ydot_p = hs.dy(y, T_after)
-    g = hs.switching_gradient(y)
-    return np.eye(N_Y) + np.outer(ydot_p - ydot_m, g) / (g @ ydot_m)
+    g = hs.switching_gradient(y, T_before)
+    return np.eye(hs.n_y) + np.outer(ydot_p - ydot_m, g) / (g @ ydot_m)
 
 
 @dataclass
@@ -35,15 +35,15 @@ class Monodromy:
 
     Attributes
     ----------
-    Phi : ndarray, shape (6, 6)
+    Phi : ndarray, shape (n_y, n_y)
         Monodromy Phi(r_p^+, 0^+), jumps included.
-    arc_Phis : list of ndarray (6, 6)
+    arc_Phis : list of ndarray (n_y, n_y)
         Transition matrix of each arc (no jumps).
-    jumps : list of ndarray (6, 6)
+    jumps : list of ndarray (n_y, n_y)
         jumps[k] acts at the end of arc k (the last one at r_p = 0).
-    y_starts : list of ndarray (6,)
+    y_starts : list of ndarray (n_y,)
         y at the start of each arc, and y(r_p) last.
-    flow : ndarray, shape (6,)
+    flow : ndarray, shape (n_y,)
         ydot(0^+).
     """
 
@@ -55,31 +55,31 @@ class Monodromy:
 
 
 def monodromy(hs: HamiltonianSystem, orbit: Orbit, **tol) -> Monodromy:
-    P = len(orbit.thrust)
+    P = len(orbit.level_values)
     y = orbit.y0
-    Phi = np.eye(N_Y)
+    Phi = np.eye(hs.n_y)
     arc_Phis, jumps, ys = [], [], [y]
     for k in range(P):
-        arc = integrate_arc(hs, y, orbit.thrust[k], orbit.durations[k], variational=True, **tol)
+        arc = integrate_arc(hs, y, orbit.level_values[k], orbit.durations[k], variational=True, **tol)
         y = arc.y
         ys.append(y)
         arc_Phis.append(arc.Phi)
         Phi = arc.Phi @ Phi
         if P > 1:
-            S = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P])
+            S = jump_matrix(hs, y, orbit.level_values[k], orbit.level_values[(k + 1) % P])
             jumps.append(S)
             Phi = S @ Phi
-    return Monodromy(Phi, arc_Phis, jumps, ys, hs.dy(orbit.y0, orbit.thrust[0]))
+    return Monodromy(Phi, arc_Phis, jumps, ys, hs.dy(orbit.y0, orbit.level_values[0]))
 
 
-def compose_monodromy(hs: HamiltonianSystem, thrust, y_starts, arc_Phis) -> np.ndarray:
+def compose_monodromy(hs: HamiltonianSystem, values, y_starts, arc_Phis) -> np.ndarray:
     """Phi(r_p^+, 0^+) = S_0 Phi_{P-1} ... S_1 Phi_0 from arc transitions and switch jumps."""
-    P = len(thrust)
-    Phi = np.eye(N_Y)
+    P = len(values)
+    Phi = np.eye(hs.n_y)
     for k in range(P):
         Phi = arc_Phis[k] @ Phi
         if P > 1:
-            Phi = jump_matrix(hs, y_starts[k + 1], thrust[k], thrust[(k + 1) % P]) @ Phi
+            Phi = jump_matrix(hs, y_starts[k + 1], values[k], values[(k + 1) % P]) @ Phi
     return Phi
 
 
@@ -100,7 +100,7 @@ class Spectrum:
 
     Attributes
     ----------
-    eigenvalues : ndarray of complex, shape (6,)
+    eigenvalues : ndarray of complex, shape (n_y,)
     unity_pair : ndarray of complex, shape (2,)
         The two eigenvalues closest to 1.
     others : ndarray of complex, shape (4,)
@@ -145,20 +145,20 @@ def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 2
     Returns
     -------
     r : ndarray, shape (m,)
-    Phi : ndarray, shape (m, 6, 6)
+    Phi : ndarray, shape (m, n_y, n_y)
     arc : ndarray of int, shape (m,)
         Arc of each point.  Each arc contributes its own start and end, so a
         switch appears twice: before the jump (end of arc k) and after it
         (start of arc k+1).
-    Phi_end : ndarray, shape (6, 6)
+    Phi_end : ndarray, shape (n_y, n_y)
         Phi(r_p^+, 0), the monodromy.
-    y_starts : list of ndarray (6,)
+    y_starts : list of ndarray (n_y,)
         y at the start of each arc, and y(r_p) last.
     """
-    P = len(orbit.thrust)
+    P = len(orbit.level_values)
     K = orbit.nodes_per_arc if orbit.nodes is not None else 1
     y = orbit.y0
-    Phi0 = np.eye(N_Y)
+    Phi0 = np.eye(hs.n_y)
     rs, Phis, arcs, ys = [], [], [], [orbit.y0]
     starts = np.concatenate([[0.0], np.cumsum(orbit.durations)])
     per_piece = max(points_per_arc // K, 8)
@@ -167,11 +167,11 @@ def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 2
         L = orbit.durations[k] / K
         y_start = orbit.nodes[j] if orbit.nodes is not None else y
         t_eval = np.linspace(0.0, L, per_piece)
-        arc = integrate_arc(hs, y_start, orbit.thrust[k], L, variational=True, t_eval=t_eval, **tol)
+        arc = integrate_arc(hs, y_start, orbit.level_values[k], L, variational=True, t_eval=t_eval, **tol)
         Z = arc.samples
         first = 0 if i == 0 else 1          # inside an arc, pieces share their end points
         for q in range(first, Z.shape[1]):
-            Phi_loc = Z[N_Y:N_Y + N_Y * N_Y, q].reshape((N_Y, N_Y), order="F")
+            Phi_loc = Z[hs.n_y:hs.n_y + hs.n_y**2, q].reshape((hs.n_y, hs.n_y), order="F")
             rs.append(starts[k] + i * L + t_eval[q])
             Phis.append(Phi_loc @ Phi0)
             arcs.append(k)
@@ -180,21 +180,21 @@ def transition_grid(hs: HamiltonianSystem, orbit: Orbit, points_per_arc: int = 2
         if i == K - 1:
             ys.append(y)
             if P > 1:
-                Phi0 = jump_matrix(hs, y, orbit.thrust[k], orbit.thrust[(k + 1) % P]) @ Phi0
+                Phi0 = jump_matrix(hs, y, orbit.level_values[k], orbit.level_values[(k + 1) % P]) @ Phi0
     return np.array(rs), np.array(Phis), np.array(arcs), Phi0, ys
 
 
 def monodromy_from_grid(hs: HamiltonianSystem, orbit: Orbit, Phi_grid, arc_grid, Phi_end,
                         y_starts) -> Monodromy:
     """The Monodromy record from a transition grid (no second integration)."""
-    P = len(orbit.thrust)
+    P = len(orbit.level_values)
     arc_Phis, jumps = [], []
-    prev = np.eye(N_Y)
+    prev = np.eye(hs.n_y)
     for k in range(P):
         end = Phi_grid[np.nonzero(arc_grid == k)[0][-1]]
         arc_Phis.append(end @ np.linalg.inv(prev))
         if P > 1:
-            S = jump_matrix(hs, y_starts[k + 1], orbit.thrust[k], orbit.thrust[(k + 1) % P])
+            S = jump_matrix(hs, y_starts[k + 1], orbit.level_values[k], orbit.level_values[(k + 1) % P])
             jumps.append(S)
             prev = S @ end
-    return Monodromy(Phi_end, arc_Phis, jumps, y_starts, hs.dy(orbit.y0, orbit.thrust[0]))
+    return Monodromy(Phi_end, arc_Phis, jumps, y_starts, hs.dy(orbit.y0, orbit.level_values[0]))

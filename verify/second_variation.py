@@ -1,20 +1,25 @@
 """An independent test of the second variation: the direct (collocation) reduced Hessian.
 
-The verified orbit is sampled onto an LGR grid, with the NLP multipliers
-from its costates (mu = -w lam / r_p), and the Hessian of the NLP Lagrangian
-is projected onto the null space of the constraint Jacobian.  Its inertia
+The Hessian of the NLP Lagrangian is projected onto the null space of the
+Jacobian of the equality constraints and of the active inequalities (bounds
+and path constraints at their limits with a nonzero multiplier); its inertia
 does not depend on the basis of the null space.  A negative eigenvalue is an
-admissible direction (controls, initial state, arc lengths, period) along
+admissible direction (controls, states, arc lengths, period, design) along
 which the cost decreases to second order: if it persists, scaled by the
-number of points, on two meshes, the orbit is not a local minimum.  On the
-flat-Earth optimum the reduced Hessian is positive definite, in agreement with
-the indirect sufficiency test.
+number of points, on two meshes, the orbit is not a local minimum.  Positive
+definite on two meshes: the NLP's second-order sufficient conditions hold.
+
+Two sources of the NLP point: a verified indirect orbit sampled onto LGR
+grids, with the multipliers from its costates (mu = -w lam / s_p), or a stored
+direct solution re-solved (warm) on its own mesh and on a refined one, for
+problems the indirect theory does not cover (active constraints).
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
+from transcription.mesh import OrbitGrid, PhaseMesh
 from transcription.nlp import PeriodicCollocationNLP
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
@@ -22,53 +27,101 @@ from .shooting import Orbit
 from .store import orbit_to_solution
 
 MESHES = ((5, 7), (10, 7))
+ACTIVE_TOL = 1e-8       # a multiplier above this (relative) makes its constraint active
 
 
-def reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: int,
-                    fixed_period: bool = False, dense=None) -> dict:
-    """Lowest eigenvalues of the reduced Hessian on one mesh, scaled by the grid size.
+def _active_rows(nlp: PeriodicCollocationNLP, z, lam_g, lam_x):
+    """Rows of g and variables whose constraints hold as equalities at z."""
+    g_scale = max(1.0, np.max(np.abs(lam_g)) if lam_g.size else 1.0)
+    x_scale = max(1.0, np.max(np.abs(lam_x)) if lam_x.size else 1.0)
+    eq_g = (nlp.lbg == nlp.ubg) | (np.abs(lam_g) > ACTIVE_TOL * g_scale)
+    fixed = (nlp.lbx == nlp.ubx) | (np.abs(lam_x) > ACTIVE_TOL * x_scale)
+    return eq_g, fixed
 
-    With fixed_period the NLP also holds sum(durations) = r_p; its multiplier
-    is (J - H)/r_p, from stationarity in the phase durations.
+
+def reduced_hessian(nlp: PeriodicCollocationNLP, z, lam_g, lam_x=None) -> dict:
+    """Lowest eigenvalues of the reduced Hessian at (z, lam_g), scaled by the grid size."""
+    lam_x = np.zeros(z.size) if lam_x is None else np.asarray(lam_x, float)
+    lam = ca.MX.sym("lam_g", nlp.g.shape[0])
+    L = nlp.f + ca.dot(lam, nlp.g)
+    fun = ca.Function("second_order", [nlp.z, lam], [ca.hessian(L, nlp.z)[0], ca.jacobian(nlp.g, nlp.z),
+                                                     ca.gradient(nlp.f, nlp.z)])
+    H, Jg, gf = (np.asarray(v) for v in fun(z, lam_g))
+    kkt = float(np.max(np.abs(gf.ravel() + Jg.T @ lam_g + lam_x)))
+    eq_g, fixed = _active_rows(nlp, z, np.asarray(lam_g), lam_x)
+    A = np.vstack([Jg[eq_g], np.eye(z.size)[fixed]])
+    _, sv, Vt = np.linalg.svd(A)
+    rank = int(np.sum(sv > 1e-10 * sv[0]))
+    Z = Vt[rank:].T
+    ev = np.linalg.eigvalsh(Z.T @ H @ Z) if Z.shape[1] else np.array([np.inf])
+    n = nlp.grid.n
+    return {"n_points": int(n), "null_space_dimension": int(Z.shape[1]), "kkt_residual": kkt,
+            "active_inequalities": int(np.sum(eq_g & (nlp.lbg < nlp.ubg)) + np.sum(fixed & (nlp.lbx < nlp.ubx))),
+            "lowest_scaled": [float(v * n) for v in ev[:3]],
+            "negative_count": int(np.sum(ev < -1e-9 * np.max(np.abs(ev))))}
+
+
+def orbit_reduced_hessian(hs: HamiltonianSystem, orbit: Orbit, segments: int, degree: int,
+                          fixed_period: bool = False, dense=None) -> dict:
+    """The reduced Hessian of an indirect orbit sampled onto one LGR mesh.
+
+    With fixed_period the NLP also holds sum(durations) = s_p; its multiplier
+    is (H_free - H)/s_p, from stationarity in the phase durations.
     """
     sol = orbit_to_solution(hs, orbit, segments, degree, dense=dense)
     grid = sol.grid
     bounds = {"period": (sol.period, sol.period)} if fixed_period else {}
-    nlp = PeriodicCollocationNLP(hs.model, grid, sol.thrust, bounds, build_solver=False)
-    lam_g = ca.MX.sym("lam_g", nlp.g.shape[0])
-    L = nlp.f + ca.dot(lam_g, nlp.g)
-    fun = ca.Function("second_order", [nlp.z, lam_g],
-                      [ca.hessian(L, nlp.z)[0], ca.jacobian(nlp.g, nlp.z),
-                       ca.gradient(nlp.f, nlp.z)])
-    z = nlp.pack(sol.durations, sol.X, sol.U)
-    mu = (-sol.lam * grid.weights[None, :] / sol.period).ravel(order="F")
+    nlp = PeriodicCollocationNLP(hs.problem, grid, sol.level_values, bounds, build_solver=False)
+    p = [sol.design[n] for n in hs.problem.design_names]
+    z = nlp.pack(sol.durations, sol.X, sol.U, sol.X_end, p)
+    mu = np.concatenate([(-sol.lam * grid.weights[None, :] / sol.period).ravel(order="F"),
+                         np.zeros(nlp.lbg.size - nlp.n_defects)])
     if fixed_period:
-        mu = np.append(mu, (orbit.J - orbit.H) / sol.period)
-    H, Jg, gf = (np.asarray(v) for v in fun(z, mu))
-    kkt = float(np.max(np.abs(gf.ravel() + Jg.T @ mu)))
-    _, sv, Vt = np.linalg.svd(Jg)
-    rank = int(np.sum(sv > 1e-10 * sv[0]))
-    Z = Vt[rank:].T
-    ev = np.linalg.eigvalsh(Z.T @ H @ Z)
-    return {"segments": segments, "degree": degree, "n_points": int(grid.n),
-            "null_space_dimension": int(Z.shape[1]), "kkt_residual": kkt,
-            "lowest_scaled": [float(v * grid.n) for v in ev[:3]],
-            "negative_count": int(np.sum(ev < -1e-9 * np.max(np.abs(ev))))}
+        mu[-1] = (orbit.J - orbit.H) / sol.period
+    out = reduced_hessian(nlp, z, mu)
+    out.update(segments=segments, degree=degree)
+    return out
+
+
+def _summary(results: list) -> dict:
+    lows = [r["lowest_scaled"][0] for r in results]
+    agree = abs(lows[0] - lows[1]) <= 0.2 * max(abs(lows[0]), abs(lows[1]))
+    return {"negative": bool(all(v < 0 for v in lows) and agree),
+            "positive": bool(all(v > 0 for v in lows)),
+            "lowest_scaled_eigenvalue": lows, "meshes": results, "converged": bool(agree)}
 
 
 def direct_second_variation(hs: HamiltonianSystem, orbit: Orbit, meshes=MESHES,
                             fixed_period: bool = False, dense=None) -> dict:
-    """The reduced-Hessian test on two meshes; negative only if both agree.
+    """The reduced-Hessian test of an indirect orbit on two meshes; negative only if both agree.
 
     Returns a dict with "negative" (a converged descent direction exists),
     "positive" (positive definite on both meshes) and the per-mesh figures.
     """
     dense = dense if dense is not None else DenseOrbit(hs, orbit)
-    results = [reduced_hessian(hs, orbit, s, d, fixed_period, dense) for s, d in meshes]
-    lows = [r["lowest_scaled"][0] for r in results]
-    agree = abs(lows[0] - lows[1]) <= 0.2 * max(abs(lows[0]), abs(lows[1]))
-    negative = all(v < 0 for v in lows) and agree
-    positive = all(v > 0 for v in lows)
-    return {"negative": bool(negative), "positive": bool(positive),
-            "lowest_scaled_eigenvalue": lows, "meshes": results,
-            "converged": bool(agree)}
+    return _summary([orbit_reduced_hessian(hs, orbit, s, d, fixed_period, dense) for s, d in meshes])
+
+
+def refined_grid(grid: OrbitGrid) -> OrbitGrid:
+    """Every segment split in two, same degrees."""
+    return OrbitGrid(tuple(PhaseMesh(np.repeat(ph.fractions / 2, 2), np.repeat(ph.degrees, 2))
+                           for ph in grid.phases))
+
+
+def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = None) -> dict:
+    """The reduced-Hessian test of a stored direct solution: re-solved warm on its own mesh
+    and on one with every segment split, the active constraints taken from each solve."""
+    from transcription.guess import guess_from_solution
+    results, resolves = [], []
+    for grid in (sol.grid, refined_grid(sol.grid)):
+        nlp = PeriodicCollocationNLP(problem, grid, sol.level_values, bounds,
+                                     dict(solver or {}, print_level=0), warm_start=True)
+        res = nlp.solve(guess_from_solution(grid, sol, problem))
+        resolves.append({"n_points": int(grid.n), "status": res.status, "J": res.J,
+                         "active_bounds": res.active_bounds})
+        r = reduced_hessian(nlp, res.z, res.lam_g, res.lam_x)
+        r["status"] = res.status
+        results.append(r)
+    out = _summary(results)
+    out["resolves"] = resolves
+    return out

@@ -1,18 +1,21 @@
-"""Multi-arc periodic shooting on the Hamiltonian system (Sec. IV).
+"""Multi-arc shooting on the Hamiltonian system (Sec. IV), for any problem's boundary conditions.
 
 Unknowns w = [y(0), Delta_0, ..., Delta_{P-1}]: the state-costate at the
 switch into the first arc and the arc lengths.  Conditions:
 
-    y(r_p) - y(0) = 0                      closure (6)
-    H_T(y at the start of arc k) = 0       switches (P)
-    H(y(0)) - J = 0        (free period)   or  H(y(0)) - H_target = 0
+    bc(y(0), y(s_p), s_p) = 0             boundary rows (boundary.py; y(s_p) - y(0)
+                                          for a periodic problem)
+    H_T(y at the start of arc k) = 0      switches (P, when P > 1)
+    H(y(0)) - H_free = 0   (free period, H_free = J without a Mayer term)
+           or  H(y(0)) - H_target = 0,  or  s_p - period_target = 0
+    y_k(0) - value = 0                    phase anchor (one arc, no fixed start)
 
-The closure block alone is rank deficient (the two unity eigenvalues of the
-monodromy); the switching condition at r = 0 fixes the point on the orbit
-and the H condition fixes the orbit in its family, so the stacked Jacobian
-has full column rank and the 2n+P+1 by 2n+P system is solved in the least
-squares sense (pseudo-inverse, as in the paper) by Gauss-Newton on exact
-sensitivities from the variational equation.
+For a periodic orbit the closure block alone is rank deficient (the two
+unity eigenvalues of the monodromy); the switching condition at r = 0 fixes
+the point on the orbit and the H condition fixes the orbit in its family, so
+the stacked Jacobian has full column rank and the system is solved in the
+least-squares sense (pseudo-inverse, as in the paper) by Gauss-Newton on
+exact sensitivities from the variational equation.
 """
 from __future__ import annotations
 
@@ -21,36 +24,37 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from transcription.interrupt import check as check_interrupt
+from .boundary import boundary_conditions
 from .flow import integrate_arc
-from .hamiltonian import HamiltonianSystem, N_Y
+from .hamiltonian import HamiltonianSystem
 
 
 @dataclass
 class Orbit:
-    """A closed bang-bang extremal of the Hamiltonian system.
+    """A closed extremal of the Hamiltonian system.
 
     Attributes
     ----------
-    y0 : ndarray, shape (6,)
-        State-costate at r = 0, just after the switch into arc 0.
+    y0 : ndarray, shape (n_y,)
+        State-costate at s = 0, just after the switch into arc 0.
     durations : ndarray, shape (P,)
-        Arc lengths (scaled range).
-    thrust : ndarray, shape (P,)
-        Thrust of each arc (lb).
-    thrust_levels : list of str
+        Arc lengths.
+    level_values : ndarray, shape (P,)
+        The switched symbol on each arc.
+    levels : list of str
     J : float
-        Range-averaged cost (lb/ft).
+        The objective.
     H : float
         Hamiltonian, constant along the orbit.
     """
 
     y0: np.ndarray
     durations: np.ndarray
-    thrust: np.ndarray
-    thrust_levels: list
+    level_values: np.ndarray
+    levels: list
     J: float = float("nan")
     H: float = float("nan")
-    nodes: np.ndarray | None = None   # (P*K, 6) node states of multiple shooting, or None
+    nodes: np.ndarray | None = None   # (P*K, n_y) node states of multiple shooting, or None
     nodes_per_arc: int = 1
 
     @property
@@ -67,12 +71,13 @@ class Orbit:
 class Propagation:
     """One pass around the orbit: arc-start points, transitions and costs."""
 
-    y_starts: list          # y at the start of each arc, plus y(r_p) last
+    y_starts: list          # y at the start of each arc, plus y(s_p) last
     Phis: list              # arc transition matrices (None without variational)
     costs: list
     cost_ys: list
     nfev: int
-    dJ: np.ndarray | None = None   # dJ/dw, set with the Jacobian
+    dJ: np.ndarray | None = None       # dJ/dw, set with the Jacobian
+    dH_free: np.ndarray | None = None  # d(H_free)/dw, likewise
 
 
 @dataclass
@@ -90,26 +95,28 @@ class ShootingResult:
     residual: np.ndarray | None = None
     dJ_dw: np.ndarray | None = None
     H_target: float | None = None
+    dH_free_dw: np.ndarray | None = None
+    n_y: int = 6
 
     @property
     def H_row(self) -> int:
         """Row of the H condition in the residual."""
-        P = len(self.orbit.thrust)
-        n_states = N_Y * (self.orbit.nodes.shape[0] if self.orbit.nodes is not None else 1)
-        return n_states + (P if P > 1 else 0)
+        P = len(self.orbit.level_values)
+        n_nodes = self.orbit.nodes.shape[0] if self.orbit.nodes is not None else 1
+        return self.n_y * n_nodes + (P if P > 1 else 0)
 
     def fixed_H_jacobian(self) -> np.ndarray:
         """Jacobian of the fixed-H system (H(y0) - H_target) at the solution."""
         Jac = self.jacobian.copy()
         if self.H_target is None:
-            Jac[self.H_row] += self.dJ_dw
+            Jac[self.H_row] += self.dH_free_dw
         return Jac
 
 
-def propagate(hs: HamiltonianSystem, y0, durations, thrust, variational: bool, **tol) -> Propagation:
+def propagate(hs: HamiltonianSystem, y0, durations, values, variational: bool, **tol) -> Propagation:
     y = np.asarray(y0, float)
     ys, Phis, costs, cost_ys, nfev = [y], [], [], [], 0
-    for length, T in zip(durations, thrust):
+    for length, T in zip(durations, values):
         arc = integrate_arc(hs, y, T, length, variational=variational, **tol)
         y = arc.y
         ys.append(y)
@@ -120,133 +127,156 @@ def propagate(hs: HamiltonianSystem, y0, durations, thrust, variational: bool, *
     return Propagation(ys, Phis, costs, cost_ys, nfev)
 
 
-def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, H_target=None,
+def switch_scale(values) -> float:
+    """H_T scaled by the level jump is the jump in H across a switch, so its rows weigh like
+    the others (for the cruise, unscaled, the Jacobian's condition number grows by 1e4 and
+    Gauss-Newton stalls near 1e-6)."""
+    return float(np.ptp(values)) if len(values) > 1 else 1.0
+
+
+def default_anchor(hs: HamiltonianSystem, y0, values):
+    """(index, value) fixing the phase of a single-arc orbit with no fixed start, or None."""
+    if len(values) > 1 or boundary_conditions(hs).fixes_phase:
+        return None
+    rate = np.abs(hs.dy(y0, values[0])[:hs.problem.n_x]) / np.maximum(np.abs(y0[:hs.problem.n_x]), 1.0)
+    k = int(np.argmax(rate))
+    return (k, float(y0[k]))
+
+
+def _sensitivities(prop: Propagation, hs, values, P: int):
+    """G[k] = dy_start[k]/dy0 and a function dy_start[k]/dDelta_j."""
+    G = [np.eye(hs.n_y)]
+    for k in range(P):
+        G.append(prop.Phis[k] @ G[-1])
+    ydot_end = [hs.dy(prop.y_starts[k + 1], values[k]) for k in range(P)]
+
+    def dy_dDelta(k, j):
+        """d y_start[k] / d Delta_j (zero unless j < k)."""
+        if j >= k:
+            return np.zeros(hs.n_y)
+        v = ydot_end[j]
+        for m in range(j + 1, k):
+            v = prop.Phis[m] @ v
+        return v
+    return G, dy_dDelta
+
+
+def _cost_derivatives(prop, hs, values, G, dy_dDelta, P, Q, period, mayer):
+    """dJ/dw and dH_free/dw, with J = mayer + Q/s_p and H_free = Q/s_p - psi."""
+    n = hs.n_y + P
+    dQ = np.zeros(n)
+    for k in range(P):
+        dQ[:hs.n_y] += prop.cost_ys[k] @ G[k]
+        for j in range(P):
+            dQ[hs.n_y + j] += prop.cost_ys[k] @ dy_dDelta(k, j)
+    for j in range(P):
+        dQ[hs.n_y + j] += float(hs.ell(prop.y_starts[j + 1], values[j]))
+    d_avg = dQ / period
+    d_avg[hs.n_y:] -= Q / period**2
+    dJ, dH = d_avg.copy(), d_avg.copy()
+    dJ[:hs.n_y] += mayer["phi_y"]
+    dJ[hs.n_y:] += mayer["phi_s"]
+    dH[:hs.n_y] -= mayer["psi_y"]
+    dH[hs.n_y:] -= mayer["psi_s"]
+    return dJ, dH
+
+
+def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, values, H_target=None,
                           anchor=None, want_jacobian=True, period_target=None, **tol):
     """Shooting residual R(w) and its exact Jacobian dR/dw.
 
-    The last condition is H(y0) = J (free period), H(y0) = H_target, or, with
+    The last condition is H(y0) = H_free (free period), H(y0) = H_target, or, with
     period_target, the sum of the arc lengths equal to it (a fixed-period orbit).
+    Returns (R, Jac, prop, J, H0).
     """
-    P = len(thrust)
-    y0, durations = w[:N_Y], w[N_Y:]
+    P, n_y = len(values), hs.n_y
+    y0, durations = w[:n_y], w[n_y:]
     if np.any(durations <= 0):
         raise ValueError("non-positive arc length")
-    prop = propagate(hs, y0, durations, thrust, want_jacobian, **tol)
+    bc = boundary_conditions(hs)
+    prop = propagate(hs, y0, durations, values, want_jacobian, **tol)
     period = durations.sum()
     Q = sum(prop.costs)
-    J = Q / period
-    H0 = hs.hamiltonian(y0, thrust[0])
-    # H_T is O(nu/a) ~ 1e-4; scaled by the thrust jump it is the jump in H across
-    # a switch, so its rows weigh like the others (unscaled, the Jacobian's
-    # condition number grows by 1e4 and Gauss-Newton stalls near 1e-6).
-    sw_scale = float(np.ptp(thrust)) if P > 1 else 1.0
-    R = [prop.y_starts[-1] - y0]
-    R.append(np.array([sw_scale * hs.switching(prop.y_starts[k]) for k in range(P)])
-             if P > 1 else np.zeros(0))
+    mayer = bc.mayer(y0, period)
+    J = mayer["phi"] + Q / period
+    H0 = hs.hamiltonian(y0, values[0])
+    sw = switch_scale(values)
+    r_bc, B0, BE, Bs = bc.evaluate(y0, prop.y_starts[-1], period)
+    R = [r_bc, np.array([sw * hs.switching(prop.y_starts[k], values[k]) for k in range(P)])
+         if P > 1 else np.zeros(0)]
     if period_target is not None:
         R.append(np.array([period - period_target]))
     else:
-        R.append(np.array([H0 - (J if H_target is None else H_target)]))
+        R.append(np.array([H0 - (Q / period - mayer["psi"] if H_target is None else H_target)]))
     if anchor is not None:
         R.append(np.array([y0[anchor[0]] - anchor[1]]))
     R = np.concatenate(R)
     if not want_jacobian:
         return R, None, prop, J, H0
-    # Sensitivities of y at each arc start to y0 (G) and to each arc length (S).
-    n = N_Y + P
-    G = [np.eye(N_Y)]
-    for k in range(P):
-        G.append(prop.Phis[k] @ G[-1])
-    ydot_end = [hs.dy(prop.y_starts[k + 1], thrust[k]) for k in range(P)]
-
-    def dy_dDelta(k, j):
-        """d y_start[k] / d Delta_j (zero unless j < k)."""
-        if j >= k:
-            return np.zeros(N_Y)
-        v = ydot_end[j]
-        for m in range(j + 1, k):
-            v = prop.Phis[m] @ v
-        return v
+    G, dy_dDelta = _sensitivities(prop, hs, values, P)
 
     def row_of(grad_y_at_k, k):
-        row = np.zeros(n)
-        row[:N_Y] = grad_y_at_k @ G[k]
-        for j in range(P):
-            row[N_Y + j] = grad_y_at_k @ dy_dDelta(k, j)
-        return row
+        return np.concatenate([grad_y_at_k @ G[k], [grad_y_at_k @ dy_dDelta(k, j) for j in range(P)]])
 
-    rows = []
-    for i in range(N_Y):
-        e = np.zeros(N_Y)
-        e[i] = 1.0
-        r = row_of(e, P)
-        r[i] -= 1.0
-        rows.append(r)
+    rows = [np.hstack([B0 + BE @ G[P], np.column_stack([BE @ dy_dDelta(P, j) for j in range(P)])
+                       + Bs[:, None]])]
     if P > 1:
-        for k in range(P):
-            rows.append(row_of(sw_scale * hs.switching_gradient(prop.y_starts[k]), k))
-    # H(y0) - J: dJ/dw from the quadrature sensitivities.
-    dQ = np.zeros(n)
-    for k in range(P):
-        dQ[:N_Y] += prop.cost_ys[k] @ G[k]
-        for j in range(P):
-            dQ[N_Y + j] += prop.cost_ys[k] @ dy_dDelta(k, j)
-    for j in range(P):
-        dQ[N_Y + j] += float(hs.ell(prop.y_starts[j + 1], thrust[j]))
-    dJ = dQ / period
-    dJ[N_Y:] -= Q / period**2
-    rowH = np.zeros(n)
+        rows += [row_of(sw * hs.switching_gradient(prop.y_starts[k], values[k]), k)[None, :]
+                 for k in range(P)]
+    dJ, dH = _cost_derivatives(prop, hs, values, G, dy_dDelta, P, Q, period, mayer)
+    rowH = np.zeros(n_y + P)
     if period_target is not None:
-        rowH[N_Y:] = 1.0
+        rowH[n_y:] = 1.0
     else:
-        rowH[:N_Y] = np.asarray(hs.H_y(y0, thrust[0])).ravel()
+        rowH[:n_y] = np.asarray(hs.H_y(y0, values[0])).ravel()
         if H_target is None:
-            rowH -= dJ
-    rows.append(rowH)
-    prop.dJ = dJ
+            rowH -= dH
+    rows.append(rowH[None, :])
+    prop.dJ, prop.dH_free = dJ, dH
     if anchor is not None:
-        r = np.zeros(n)
-        r[anchor[0]] = 1.0
+        r = np.zeros((1, n_y + P))
+        r[0, anchor[0]] = 1.0
         rows.append(r)
-    return R, np.array(rows), prop, J, H0
+    return R, np.vstack(rows), prop, J, H0
 
 
-def shoot(hs: HamiltonianSystem, y0, durations, thrust, thrust_levels=None, H_target=None,
+def shoot(hs: HamiltonianSystem, y0, durations, values, levels=None, H_target=None,
           tol: float = 1e-13, max_iter: int = 40, period_target=None, **int_tol) -> ShootingResult:
-    """Close a bang-bang extremal by Gauss-Newton shooting.
+    """Close an extremal by Gauss-Newton shooting.
 
     Parameters
     ----------
-    y0 : array_like, shape (6,)
+    y0 : array_like, shape (n_y,)
         Guess of y at the switch into arc 0 (e.g. from the direct solution).
     durations : array_like, shape (P,)
         Guess of the arc lengths.
-    thrust : array_like, shape (P,)
+    values : array_like, shape (P,)
+        The switched symbol on each arc.
     H_target : float, optional
-        Solve for the orbit with this H instead of the free-period H = J.
+        Solve for the orbit with this H instead of the free-period one.
     period_target : float, optional
         Solve for the orbit of this period instead (H is then whatever it is).
     tol : float
         Stop when the largest residual is below tol (scaled by the size of y).
     """
-    thrust = np.asarray(thrust, float)
-    levels = list(thrust_levels) if thrust_levels is not None else [str(t) for t in thrust]
-    P = thrust.size
+    values = np.asarray(values, float)
+    levels = list(levels) if levels is not None else [str(t) for t in values]
+    P, n_y = values.size, hs.n_y
     w = np.concatenate([np.asarray(y0, float), np.asarray(durations, float)])
-    anchor = (2, float(w[2])) if P == 1 else None
+    anchor = default_anchor(hs, w[:n_y], values)
 
     def evaluate(v, jacobian):
-        R, Jac, prop, J, H0 = residual_and_jacobian(hs, v, thrust, H_target, anchor, jacobian,
+        R, Jac, prop, J, H0 = residual_and_jacobian(hs, v, values, H_target, anchor, jacobian,
                                                     period_target, **int_tol)
-        return R, Jac, {"J": J, "H": H0, "dJ": prop.dJ, "nfev": prop.nfev}
+        return R, Jac, {"J": J, "H": H0, "dJ": prop.dJ, "dH": prop.dH_free, "nfev": prop.nfev}
 
-    gn = gauss_newton(evaluate, w, P, max(1.0, np.max(np.abs(w[:N_Y]))), tol, max_iter)
+    gn = gauss_newton(evaluate, w, P, max(1.0, np.max(np.abs(w[:n_y]))), tol, max_iter)
     w, extra = gn["w"], gn["extra"]
-    orbit = Orbit(w[:N_Y].copy(), w[N_Y:].copy(), thrust.copy(), levels, J=float(extra["J"]),
+    orbit = Orbit(w[:n_y].copy(), w[n_y:].copy(), values.copy(), levels, J=float(extra["J"]),
                   H=float(extra["H"]))
     return ShootingResult(gn["success"], gn["message"], orbit, len(gn["history"]) - 1,
                           gn["history"][-1], gn["history"], gn["nfev"], gn["jacobian"],
-                          gn["residual"], extra["dJ"], H_target)
+                          gn["residual"], extra["dJ"], H_target, extra.get("dH"), n_y)
 
 
 def gauss_newton(evaluate, w, n_arcs: int, scale: float, tol: float, max_iter: int) -> dict:
@@ -260,7 +290,7 @@ def gauss_newton(evaluate, w, n_arcs: int, scale: float, tol: float, max_iter: i
     """
     history, nfev = [], 0
     R = Jac = None
-    extra = {"J": float("nan"), "H": float("nan"), "dJ": None}
+    extra = {"J": float("nan"), "H": float("nan"), "dJ": None, "dH": None}
     message, success = "maximum iterations reached", False
     for it in range(max_iter + 1):
         check_interrupt()
@@ -305,85 +335,100 @@ def gauss_newton(evaluate, w, n_arcs: int, scale: float, tol: float, max_iter: i
             "jacobian": Jac, "residual": R, "extra": extra}
 
 
-def multiple_residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, thrust, K: int,
+def multiple_residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, values, K: int,
                                    H_target=None, period_target=None):
-    """Multiple shooting: K nodes per arc, w = [node states (P*K x 6, row-major), arc lengths].
+    """Multiple shooting: K nodes per arc, w = [node states (P*K x n_y, row-major), arc lengths].
 
-    Conditions: continuity from each node to the next (the last to the first closes the
-    orbit), H_T = 0 at the node that starts each arc, and the H (or period) condition.
+    Conditions: continuity from each node to the next, the boundary rows between the
+    first node and the end of the last piece, H_T = 0 at the node that starts each arc,
+    and the H (or period) condition.  Returns (R, Jac, J, H0, dJ, dH_free).
     """
-    thrust = np.asarray(thrust, float)
-    P = thrust.size
+    values = np.asarray(values, float)
+    P, n_y = values.size, hs.n_y
     N = P * K
-    Y = w[:N_Y * N].reshape(N, N_Y)
-    D = w[N_Y * N:]
+    Y = w[:n_y * N].reshape(N, n_y)
+    D = w[n_y * N:]
     if np.any(D <= 0):
         raise ValueError("non-positive arc length")
-    n = w.size
-    rows = N_Y * N + (P if P > 1 else 0) + 1
-    R = np.zeros(rows)
-    Jac = np.zeros((rows, n))
-    Q = 0.0
-    dQ = np.zeros(n)
-    sw_scale = float(np.ptp(thrust)) if P > 1 else 1.0
+    bc = boundary_conditions(hs)
+    rows = n_y * N + (P if P > 1 else 0) + 1
+    R, Jac = np.zeros(rows), np.zeros((rows, w.size))
+    Q, dQ = 0.0, np.zeros(w.size)
+    period = D.sum()
     for j in range(N):
         k = j // K
-        arc = integrate_arc(hs, Y[j], thrust[k], D[k] / K, variational=True)
-        jn = (j + 1) % N
-        R[N_Y * j:N_Y * j + N_Y] = arc.y - Y[jn]
-        Jac[N_Y * j:N_Y * j + N_Y, N_Y * j:N_Y * j + N_Y] += arc.Phi
-        Jac[N_Y * j:N_Y * j + N_Y, N_Y * jn:N_Y * jn + N_Y] -= np.eye(N_Y)
-        Jac[N_Y * j:N_Y * j + N_Y, N_Y * N + k] = hs.dy(arc.y, thrust[k]) / K
+        arc = integrate_arc(hs, Y[j], values[k], D[k] / K, variational=True)
+        blk = slice(n_y * j, n_y * j + n_y)
+        d_len = hs.dy(arc.y, values[k]) / K
+        if j < N - 1:
+            R[blk] = arc.y - Y[j + 1]
+            Jac[blk, blk] += arc.Phi
+            Jac[blk, n_y * (j + 1):n_y * (j + 2)] -= np.eye(n_y)
+            Jac[blk, n_y * N + k] = d_len
+        else:
+            r_bc, B0, BE, Bs = bc.evaluate(Y[0], arc.y, period)
+            R[blk] = r_bc
+            Jac[blk, blk] += BE @ arc.Phi
+            Jac[blk, 0:n_y] += B0
+            Jac[blk, n_y * N + k] += BE @ d_len
+            Jac[blk, n_y * N:] += Bs[:, None]
         Q += arc.cost
-        dQ[N_Y * j:N_Y * j + N_Y] += arc.cost_y
-        dQ[N_Y * N + k] += float(hs.ell(arc.y, thrust[k])) / K
-    r = N_Y * N
+        dQ[blk] += arc.cost_y
+        dQ[n_y * N + k] += float(hs.ell(arc.y, values[k])) / K
+    r = n_y * N
     if P > 1:
+        sw = switch_scale(values)
         for k in range(P):
             j = k * K
-            R[r + k] = sw_scale * hs.switching(Y[j])
-            Jac[r + k, N_Y * j:N_Y * j + N_Y] = sw_scale * hs.switching_gradient(Y[j])
+            R[r + k] = sw * hs.switching(Y[j], values[k])
+            Jac[r + k, n_y * j:n_y * j + n_y] = sw * hs.switching_gradient(Y[j], values[k])
         r += P
-    period = D.sum()
-    J = Q / period
-    dJ = dQ / period
-    dJ[N_Y * N:] -= Q / period**2
-    H0 = hs.hamiltonian(Y[0], thrust[0])
+    mayer = bc.mayer(Y[0], period)
+    J = mayer["phi"] + Q / period
+    d_avg = dQ / period
+    d_avg[n_y * N:] -= Q / period**2
+    dJ, dH = d_avg.copy(), d_avg.copy()
+    dJ[:n_y] += mayer["phi_y"]
+    dJ[n_y * N:] += mayer["phi_s"]
+    dH[:n_y] -= mayer["psi_y"]
+    dH[n_y * N:] -= mayer["psi_s"]
+    H0 = hs.hamiltonian(Y[0], values[0])
     if period_target is not None:
         R[r] = period - period_target
-        Jac[r, N_Y * N:] = 1.0
+        Jac[r, n_y * N:] = 1.0
     else:
-        R[r] = H0 - (J if H_target is None else H_target)
-        Jac[r, :N_Y] = np.asarray(hs.H_y(Y[0], thrust[0])).ravel()
+        R[r] = H0 - (Q / period - mayer["psi"] if H_target is None else H_target)
+        Jac[r, :n_y] = np.asarray(hs.H_y(Y[0], values[0])).ravel()
         if H_target is None:
-            Jac[r] -= dJ
-    return R, Jac, J, H0, dJ
+            Jac[r] -= dH
+    return R, Jac, J, H0, dJ, dH
 
 
-def shoot_multiple(hs: HamiltonianSystem, nodes, durations, thrust, thrust_levels=None, K: int = 8,
+def shoot_multiple(hs: HamiltonianSystem, nodes, durations, values, levels=None, K: int = 8,
                    H_target=None, period_target=None, tol: float = 1e-13,
                    max_iter: int = 30) -> ShootingResult:
     """Gauss-Newton multiple shooting, for orbits too unstable for one pass per arc.
 
-    nodes : array_like, shape (P*K, 6)
+    nodes : array_like, shape (P*K, n_y)
         Guess of y at the K equally spaced nodes of every arc (the first is the switch).
     """
-    thrust = np.asarray(thrust, float)
-    levels = list(thrust_levels) if thrust_levels is not None else [str(t) for t in thrust]
+    values = np.asarray(values, float)
+    levels = list(levels) if levels is not None else [str(t) for t in values]
     nodes = np.asarray(nodes, float)
+    n_y = hs.n_y
     w = np.concatenate([nodes.ravel(), np.asarray(durations, float)])
 
     def evaluate(v, jacobian):
-        R, Jac, J, H0, dJ = multiple_residual_and_jacobian(hs, v, thrust, K, H_target,
-                                                           period_target)
-        return R, Jac, {"J": J, "H": H0, "dJ": dJ}
+        R, Jac, J, H0, dJ, dH = multiple_residual_and_jacobian(hs, v, values, K, H_target,
+                                                               period_target)
+        return R, Jac, {"J": J, "H": H0, "dJ": dJ, "dH": dH}
 
-    gn = gauss_newton(evaluate, w, thrust.size, max(1.0, np.max(np.abs(nodes))), tol, max_iter)
+    gn = gauss_newton(evaluate, w, values.size, max(1.0, np.max(np.abs(nodes))), tol, max_iter)
     w, extra = gn["w"], gn["extra"]
-    N = thrust.size * K
-    Y = w[:N_Y * N].reshape(N, N_Y)
-    orbit = Orbit(Y[0].copy(), w[N_Y * N:].copy(), thrust.copy(), levels, J=float(extra["J"]),
+    N = values.size * K
+    Y = w[:n_y * N].reshape(N, n_y)
+    orbit = Orbit(Y[0].copy(), w[n_y * N:].copy(), values.copy(), levels, J=float(extra["J"]),
                   H=float(extra["H"]), nodes=Y.copy(), nodes_per_arc=K)
     return ShootingResult(gn["success"], gn["message"] + f" (multiple shooting, {K} nodes per arc)",
                           orbit, len(gn["history"]) - 1, gn["history"][-1], gn["history"], 0,
-                          gn["jacobian"], gn["residual"], extra["dJ"], H_target)
+                          gn["jacobian"], gn["residual"], extra["dJ"], H_target, extra.get("dH"), n_y)

@@ -3,27 +3,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from problems import identity
 from transcription.mesh import OrbitGrid, PhaseMesh
 from transcription.solution import OrbitSolution
 from .flow import DenseOrbit
-from .hamiltonian import HamiltonianSystem, N_X
+from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit
 
 
 def orbit_to_solution(hs: HamiltonianSystem, orbit: Orbit, segments: int = 8, degree: int = 10,
                       stats: dict | None = None, config_text: str = "",
                       dense: DenseOrbit | None = None) -> OrbitSolution:
-    """Sample an orbit onto an LGR grid: states at the state points, C_L and costates
-    at the collocation points (C_L from the costates, H_CL = 0)."""
-    P = len(orbit.thrust)
+    """Sample an orbit onto an LGR grid: states at the state points, controls (u* from the
+    costates, H_u = 0) and costates at the collocation points."""
+    pr = hs.problem
+    P = len(orbit.level_values)
     grid = OrbitGrid(tuple(PhaseMesh.uniform(segments, degree) for _ in range(P)))
     dense = dense if dense is not None else DenseOrbit(hs, orbit)
     Y = dense(grid.ranges(orbit.durations))
-    U = np.asarray(hs.control.map(grid.n)(Y)).reshape(1, -1)
+    T = np.asarray(orbit.level_values, float)[grid.phase_index][None, :]
+    U = np.asarray(hs.control.map(grid.n)(Y, T)).reshape(pr.n_u, -1)
+    open_states = [i for i, n in enumerate(pr.state_names) if not pr.boundary[n].closes]
+    n = hs.n_x
     return OrbitSolution(
-        earth=hs.model.earth, parameters=hs.model.params.as_dict(),
-        thrust_levels=list(orbit.thrust_levels), thrust=np.asarray(orbit.thrust, float),
+        problem=identity(pr), levels=list(orbit.levels),
+        level_values=np.asarray(orbit.level_values, float),
         durations=np.asarray(orbit.durations, float), meshes=list(grid.phases),
-        X=Y[:N_X], U=U, lam=Y[N_X:], J=float(orbit.J), status="optimal",
-        stats=dict(stats or {}, source="indirect shooting"), config_text=config_text,
-        model=hs.model.identity())
+        X=Y[:pr.n_x], U=U, lam=Y[n:n + pr.n_x], J=float(orbit.J),
+        X_end=np.asarray(dense.y_end[open_states], float),
+        design={name: float(orbit.y0[pr.n_x + j]) for j, name in enumerate(pr.design_names)},
+        status="optimal", stats=dict(stats or {}, source="indirect shooting"),
+        config_text=config_text)

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .continuation import (ContinuationSettings, _fixed_H_system, correct, monodromy_from_prop,
-                           tangent)
-from .hamiltonian import HamiltonianSystem, N_Y
+from verify.hamiltonian import HamiltonianSystem
+from .continuation import ContinuationSettings, correct, fixed_H_system, monodromy_from_prop, tangent
 
 
 def _negative_pair_real(Phi: np.ndarray) -> bool:
@@ -25,7 +24,7 @@ def _negative_pair_real(Phi: np.ndarray) -> bool:
     return abs(mu.imag) < 1e-7 * max(1.0, abs(mu))
 
 
-def locate_period_doubling(hs: HamiltonianSystem, va: np.ndarray, vb: np.ndarray, thrust,
+def locate_period_doubling(hs: HamiltonianSystem, va: np.ndarray, vb: np.ndarray, values,
                            settings: ContinuationSettings | None = None, iterations: int = 40):
     """Bisect between two family members for the orbit with an eigenvalue at -1.
 
@@ -36,10 +35,10 @@ def locate_period_doubling(hs: HamiltonianSystem, va: np.ndarray, vb: np.ndarray
     t = (vb - va) / np.linalg.norm(vb - va)
 
     def at(alpha):
-        v, its, Jac, prop, J = correct(hs, va + alpha * (vb - va), t, thrust, settings)
+        v, its, Jac, prop, J = correct(hs, va + alpha * (vb - va), t, values, settings)
         if v is None:
             raise RuntimeError(f"the corrector failed at {alpha:.3g} between the two members")
-        return v, monodromy_from_prop(hs, thrust, prop)
+        return v, monodromy_from_prop(hs, values, prop)
 
     side_a = _negative_pair_real(at(0.0)[1])
     lo, hi = 0.0, 1.0
@@ -54,36 +53,36 @@ def locate_period_doubling(hs: HamiltonianSystem, va: np.ndarray, vb: np.ndarray
     return v, Phi, complex(e[np.argmin(np.abs(e + 1.0))])
 
 
-def doubled(v: np.ndarray, P: int) -> np.ndarray:
+def doubled(v: np.ndarray, P: int, n_y: int) -> np.ndarray:
     """(y0, arcs, H) of an orbit traced twice: the arcs repeated."""
-    return np.concatenate([v[:N_Y], v[N_Y:N_Y + P], v[N_Y:N_Y + P], v[-1:]])
+    return np.concatenate([v[:n_y], v[n_y:n_y + P], v[n_y:n_y + P], v[-1:]])
 
 
-def switch_to_two_period(hs: HamiltonianSystem, v_bif: np.ndarray, thrust, epsilon: float = 0.01,
+def switch_to_two_period(hs: HamiltonianSystem, v_bif: np.ndarray, values, epsilon: float = 0.01,
                          settings: ContinuationSettings | None = None):
     """The first member of the two-period family next to a period-doubling point.
 
-    Returns (v2, thrust2, t_new, asymmetry), with v2 = (y0, 2P arcs, H).
+    Returns (v2, values2, t_new, asymmetry), with v2 = (y0, 2P arcs, H).
     """
     settings = settings or ContinuationSettings(max_newton=12)
-    thrust = np.asarray(thrust, float)
-    P = thrust.size
-    thrust2 = np.concatenate([thrust, thrust])
-    _, Jac1, _, _ = _fixed_H_system(hs, v_bif, thrust)
+    values = np.asarray(values, float)
+    P = values.size
+    values2 = np.concatenate([values, values])
+    _, Jac1, _, _ = fixed_H_system(hs, v_bif, values)
     t1 = tangent(Jac1)
-    t_old = doubled(t1, P)
+    t_old = doubled(t1, P, hs.n_y)
     t_old /= np.linalg.norm(t_old)
-    v2 = doubled(v_bif, P)
-    _, Jac2, _, _ = _fixed_H_system(hs, v2, thrust2)
+    v2 = doubled(v_bif, P, hs.n_y)
+    _, Jac2, _, _ = fixed_H_system(hs, v2, values2)
     N = np.linalg.svd(Jac2)[2][-2:].T           # the two-dimensional null space
     c = N.T @ t_old
     t_new = N @ np.array([-c[1], c[0]])
     t_new /= np.linalg.norm(t_new)
-    new, *_ = correct(hs, v2 + epsilon * t_new, t_new, thrust2, settings)
+    new, *_ = correct(hs, v2 + epsilon * t_new, t_new, values2, settings)
     if new is None:
         raise RuntimeError("the corrector did not reach the two-period branch")
-    asym = float(np.max(np.abs(new[N_Y:N_Y + P] - new[N_Y + P:N_Y + 2 * P])))
-    return new, thrust2, t_new, asym
+    asym = float(np.max(np.abs(new[hs.n_y:hs.n_y + P] - new[hs.n_y + P:hs.n_y + 2 * P])))
+    return new, values2, t_new, asym
 
 
 def asymmetry(member_durations: np.ndarray) -> float:

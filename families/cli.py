@@ -24,7 +24,7 @@ def _keep_partial(exc, cfg, out, write_family) -> str:
     if not partial:
         return "nothing traced yet, nothing written"
     write_family(partial, cfg, out)
-    return (f"kept {len(partial['members'])} members in {out}/family.npz, family.csv and "
+    return (f"kept {len(partial.members)} members in {out}/family.npz, family.csv and "
             "summary.json (complete: false)")
 
 
@@ -44,8 +44,8 @@ def _main(argv) -> int:
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--quiet", action="store_true", help="no line per member")
     args = parser.parse_args(argv)
-    from transcription.config import ConfigError
-    from .family import load_family_config
+    from transcription.checks import ConfigError
+    from .config import load_family_config
     try:
         cfg = load_family_config(args.config)
         out = args.out or default_output_dir(args.config)
@@ -64,8 +64,9 @@ def _main(argv) -> int:
 
 
 def _run(cfg, out: str, args) -> int:
-    from transcription.config import ConfigError
-    from .family import run_family, write_family
+    from transcription.checks import ConfigError
+    from .run import run_family
+    from .store import write_family
     log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
     try:
         run = run_family(cfg, log, checkpoint=lambda part: write_family(part, cfg, out),
@@ -89,35 +90,37 @@ def _run(cfg, out: str, args) -> int:
         return 130
     _print_summary(summary)
     if cfg.plots and not args.no_plots:
-        _figures(summary, out)
+        _figures(summary, out, run.hs.problem)
     print(f"written to {out}: family.npz, family.csv, summary.json, crossings/")
     return 0
 
 
 def _print_summary(summary: dict) -> None:
-    print(f"\n{summary['members']} members, peak-altitude Mach {summary['mach_range'][0]:.4f} .. "
-          f"{summary['mach_range'][1]:.4f}, {summary['seconds']:.2f} s "
+    label = summary["label"]
+    print(f"\n{summary['members']} members, {label} {summary['label_range'][0]:.4f} .. "
+          f"{summary['label_range'][1]:.4f}, {summary['seconds']:.2f} s "
           f"({summary['seconds_per_member'] * 1e3:.0f} ms per member); max closure "
           f"{summary['max_closure']:.1e}")
     for b in summary["branches"]:
         print(f"branch {'+' if b['branch'] > 0 else '-'}: {b['reason']}")
-    print(f"folds at M = {', '.join(f'{m:.4f}' for m in summary['folds']) or 'none'}")
+    print(f"folds at {label} = {', '.join(f'{m:.4f}' for m in summary['folds']) or 'none'}")
     for e in summary["unit_circle_events"]:
-        print(f"unit circle: member {e['index']} (M {e['peak_altitude_mach']:.4f}): {e['detail']}")
+        print(f"unit circle: member {e['index']} ({label} {e['label']:.4f}): {e['detail']}")
     for c in summary["crossings"]:
-        print(f"H = J at M = {c['peak_altitude_mach']:.5f}: J = {c['J']:.12f}, saving "
-              f"{c['saving_percent']:.3f} %, verdict {c['verdict']} ({c['reason']})")
+        saving = f", saving {c['saving_percent']:.3f} %" if "saving_percent" in c else ""
+        print(f"H = J at {label} = {c['label']:.5f}: J = {c['J']:.12f}{saving}, verdict "
+              f"{c['verdict']} ({c['reason']})")
 
 
-def _figures(summary: dict, out: str) -> None:
+def _figures(summary: dict, out: str, problem) -> None:
     from transcription.figures import figures_from_file
     from .figures import family_figures
     paths = family_figures(os.path.join(out, "family.npz"), os.path.join(out, "summary.json"),
-                           os.path.join(out, "figures"))
+                           os.path.join(out, "figures"), problem)
     for c in summary["crossings"]:
         d = os.path.dirname(c["solution"])
         paths += figures_from_file(c["solution"], os.path.join(d, "figures"),
-                                   f"H = J at M = {c['peak_altitude_mach']:.2f}")
+                                   f"H = J at {summary['label']} = {c['label']:.3g}")
     print(f"figures: {len(paths)} files under {out}")
 
 

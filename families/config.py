@@ -1,0 +1,101 @@
+"""YAML family configurations of the `family` command, checked key by key."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from transcription.checks import (ConfigError, check_bool, check_mapping, check_number, check_pair,
+                                  check_path, check_string, read_yaml)
+from .continuation import ContinuationSettings
+
+# decreasing/increasing refer to the family label; the _mach names are the cruise's.
+DIRECTIONS = {"decreasing": (-1,), "increasing": (1,), "both": (-1, 1),
+              "decreasing_mach": (-1,), "increasing_mach": (1,)}
+TOP_KEYS = {"name", "start", "continuation", "limits", "tests", "crossings", "output", "integrator"}
+START_KEYS = {"solution", "config", "H", "fix", "period_doubling", "event", "epsilon"}
+
+
+@dataclass
+class FamilyConfig:
+    name: str
+    path: str
+    start_solution: str | None
+    start_config: str | None
+    start_H: float | None
+    directions: tuple
+    settings: ContinuationSettings
+    tests: str
+    crossings: bool
+    plots: bool
+    text: str = ""
+    start_fix: str = "H_equals_J"
+    integrator: str = "dop853"
+    period_doubling: str | None = None     # a family.npz to branch from
+    pd_event: int = 0
+    pd_epsilon: float = 0.01
+
+
+def _start(src, data, base) -> dict:
+    start = check_mapping(src, "start", data.get("start"), START_KEYS)
+    if sum(k in start for k in ("solution", "config", "period_doubling")) != 1:
+        raise ConfigError(src, "start", "exactly one of start.solution, start.config or "
+                          "start.period_doubling", start)
+    out = {"event": check_number(src, "start.event", start.get("event", 0), nonneg=True, integer=True),
+           "epsilon": check_number(src, "start.epsilon", start.get("epsilon", 0.01), positive=True)}
+    for k in ("solution", "config", "period_doubling"):
+        out[k] = check_path(src, f"start.{k}", start[k], base, must_exist=False) if k in start else None
+    out["H"] = check_number(src, "start.H", start["H"]) if start.get("H") is not None else None
+    out["fix"] = check_string(src, "start.fix", start.get("fix", "H" if out["H"] is not None else "H_equals_J"),
+                              ("H_equals_J", "H", "period"))
+    if out["fix"] == "H" and out["H"] is None:
+        raise ConfigError(src, "start.H", "a number when start.fix is H", show_got=False)
+    return out
+
+
+def _settings(src, data) -> tuple:
+    c = check_mapping(src, "continuation", data.get("continuation"),
+                      {"direction", "step", "min_step", "max_step", "members"})
+    direction = check_string(src, "continuation.direction", c.get("direction", "both"), list(DIRECTIONS))
+    st = ContinuationSettings()
+    for k in ("step", "min_step", "max_step"):
+        if k in c:
+            setattr(st, k, check_number(src, f"continuation.{k}", c[k], positive=True))
+    if "members" in c:
+        st.max_members = check_number(src, "continuation.members", c["members"], positive=True, integer=True)
+    if not st.min_step <= st.step <= st.max_step:
+        raise ConfigError(src, "continuation.step", "min_step <= step <= max_step", st.step)
+    lim = check_mapping(src, "limits", data.get("limits"), {"label", "mach", "H"})
+    if "label" in lim and "mach" in lim:
+        raise ConfigError(src, "limits", "limits.label or limits.mach (the cruise's label), not both",
+                          show_got=False)
+    for k in ("label", "mach"):
+        if k in lim:
+            st.label_range = check_pair(src, f"limits.{k}", lim[k])
+    if "H" in lim:
+        st.H_range = check_pair(src, "limits.H", lim["H"])
+    return DIRECTIONS[direction], st
+
+
+def load_family_config(path: str) -> FamilyConfig:
+    src = path
+    text, data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
+    check_mapping(src, "", data, TOP_KEYS)
+    integrator = check_string(src, "integrator", data.get("integrator", "dop853"), ("dop853", "cvodes"))
+    name = data.get("name", os.path.splitext(os.path.basename(path))[0])
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    start = _start(src, data, os.path.dirname(os.path.abspath(path)))
+    directions, st = _settings(src, data)
+    tests = check_string(src, "tests", data.get("tests", "eigenvalues"), ("eigenvalues", "full"))
+    crossings = check_bool(src, "crossings", data.get("crossings", True))
+    out = check_mapping(src, "output", data.get("output"), {"plots"})
+    plots = check_bool(src, "output.plots", out.get("plots", True))
+    for k in ("solution", "config", "period_doubling"):
+        if start[k] is not None and not os.path.isfile(start[k]):
+            raise ConfigError(src, f"start.{k}", "an existing file (relative paths are relative "
+                              "to the config's folder)", start[k])
+    return FamilyConfig(name, path, start["solution"], start["config"], start["H"], directions, st,
+                        tests, crossings, plots, text, start["fix"], integrator,
+                        start["period_doubling"], start["event"], start["epsilon"])

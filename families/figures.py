@@ -1,0 +1,66 @@
+"""Family figures, drawn from a stored family.npz and its summary.json: J and H against the
+family label, H - J, and the problem's own family figures (the cruise: the paper's Figs. 1,
+2, 7 and 8)."""
+from __future__ import annotations
+
+import json
+import os
+
+from problems.cruise_figures import pyplot, save_figure
+
+CROSSING_MARKERS = "osD^v<>p"
+
+
+def finish(plt, fig, ax, xlabel, ylabel, title, path) -> str:
+    """Label, grid, legend and an atomic save; returns the path."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(plt, fig, path)
+
+
+def read_family(family_npz: str, summary_json: str) -> tuple:
+    import numpy as np
+    with np.load(family_npz, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    with open(summary_json) as fh:
+        return d, json.load(fh)
+
+
+def generic_family_figures(d: dict, summary: dict, out_dir: str) -> list:
+    plt = pyplot()
+    x, J, H = d["label"], d["J"], d["H"]
+    name = str(d["label_name"])
+    cross = sorted(summary["crossings"], key=lambda c: c["label"])
+    fig, ax = plt.subplots(figsize=(6.6, 4.8))
+    ax.plot(x, J, "-", color="tab:blue", label="J")
+    ax.plot(x, H, "--", color="tab:red", label="H")
+    for i, c in enumerate(cross):
+        ax.plot([c["label"]], [c["J"]], CROSSING_MARKERS[i % len(CROSSING_MARKERS)], color="k", ms=6,
+                label=f"H = J at {c['label']:.4g}: {c['verdict']}")
+    paths = [finish(plt, fig, ax, name, "J, H", "The family: J and H",
+                    os.path.join(out_dir, "family.png"))]
+    fig, ax = plt.subplots(figsize=(6.6, 4.0))
+    ax.plot(x, H - J, "-", color="tab:purple", label="H − J along the family")
+    ax.axhline(0.0, color="k", lw=0.8)
+    for c in cross:
+        ax.plot([c["label"]], [0.0], "ko", ms=6)
+    paths.append(finish(plt, fig, ax, name, "H − J", "H − J along the family (zeros: H = J orbits)",
+                        os.path.join(out_dir, "h_minus_j.png")))
+    return paths
+
+
+def family_figures(family_npz: str, summary_json: str, out_dir: str, problem=None) -> list:
+    """Write the generic family figures and the problem's own; return the paths."""
+    os.makedirs(out_dir, exist_ok=True)
+    d, summary = read_family(family_npz, summary_json)
+    paths = generic_family_figures(d, summary, out_dir)
+    if problem is None:
+        from problems import rebuild
+        problem = rebuild(json.loads(str(d["problem_json"])), family_npz)
+    if getattr(problem, "family_figures_hook", None) is not None:
+        paths += list(problem.family_figures_hook(d, summary, out_dir))
+    return paths
