@@ -214,11 +214,13 @@ def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocat
     # end of the last segment (not always the start: shifted and open states).
     r_query = np.where(np.abs(r_query - period) <= 1e-14 * period, period, np.mod(r_query, period))
     starts = np.concatenate([[0.0], np.cumsum(durations)])
-    out = np.empty((values.shape[0], r_query.size))
+    out = np.full((values.shape[0], r_query.size), np.nan)
     done = np.zeros(r_query.size, dtype=bool)
     for p, k0, N, frac, start in grid.segments():
         a = starts[p] + start * durations[p]
         b = a + frac * durations[p]
+        if k0 + N == grid.n:
+            b = period          # the last segment ends at the period exactly (no round-off gap)
         mask = (~done) & (r_query >= a) & (r_query <= b)
         if not np.any(mask):
             continue
@@ -232,4 +234,6 @@ def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocat
                 pts[:, -1] = end
             out[:, mask] = pts @ interpolation_matrix(state_points(N), tau).T
         done |= mask
+    if not np.all(done):
+        raise ValueError(f"interpolation outside the orbit at ranges {r_query[~done][:3]}")
     return out

@@ -71,8 +71,11 @@ def format_direct_table(rep: dict) -> str:
     lines += [f"active: {a['name']} on {100 * a.get('fraction_of_period', 0):.1f} % of the period, "
               f"at {', '.join(f'[{i:.6g}, {j:.6g}]' for i, j in a.get('intervals', []))}"
               for a in rep["active_constraints"]]
-    lines += [f"H - H_free {rep['H_minus_J']:.3e}, H variation {rep['H_variation']:.3e}, switching law "
-              f"{'holds' if rep['switching_law_holds'] else 'violated'}",
+    lines += [f"first order: re-solved on {' and '.join(str(r['n_points']) for r in rep['first_order']['resolves'])} "
+              f"points ({', '.join(r['status'] for r in rep['first_order']['resolves'])}), KKT residual "
+              f"{rep['kkt_residual']:.1e}; switching law {'holds' if rep['switching_law_holds'] else 'violated'}",
+              f"H from the multiplier costates: H - H_free {rep['H_minus_J']:.3e}, variation "
+              f"{rep['H_variation']:.3e} (accurate to the mesh only, near the constraint junctions)",
               "indirect conditions (i)-(v): do not apply (" + "; ".join(rep["not_applicable"]) + ")",
               _direct_line(rep["direct_second_variation"])]
     lines += ["", f"verdict: {rep['verdict']}  ({rep['reason']})"]
@@ -165,9 +168,15 @@ def _run(sol, args, out: str) -> int:
     rep["solution"] = os.path.abspath(args.solution)
     write_json(out, rep)
     if not ver.converged:
-        print(f"verify: shooting did not converge ({rep['message']}; residual "
-              f"{rep['residual_norm']:.3e} after {rep['shooting_iterations']} iterations); "
-              f"written {out}", file=sys.stderr)
+        if rep.get("basis") == "direct":
+            print(format_table(rep))
+            print(f"verify: the direct re-solve of the solution failed "
+                  f"({', '.join(r['status'] for r in rep['first_order']['resolves'])}); written {out}",
+                  file=sys.stderr)
+        else:
+            print(f"verify: shooting did not converge ({rep['message']}; residual "
+                  f"{rep['residual_norm']:.3e} after {rep['shooting_iterations']} iterations); "
+                  f"written {out}", file=sys.stderr)
         return 1
     print(format_table(rep))
     for w in rep.get("warnings", []):

@@ -9,6 +9,13 @@ from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit
 
 
+def _relative(a: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """max |a - ref| per component, relative to the component's size (floored at 1e-6 of
+    the largest component, so that a state that is ~0 all along does not divide by ~0)."""
+    size = np.max(np.abs(ref), axis=1)
+    return np.max(np.abs(a - ref), axis=1) / np.maximum(size, 1e-6 * max(np.max(size), 1e-300))
+
+
 def indirect_at(hs: HamiltonianSystem, orbit: Orbit, *r_queries: np.ndarray, dense=None) -> list:
     """y of the indirect orbit at ranges in [0, r_p]: one (6, q) array per query."""
     dense = dense if dense is not None else DenseOrbit(hs, orbit)
@@ -47,9 +54,8 @@ def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
     pr = hs.problem
     n_x, n = pr.n_x, hs.n_x
     Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r), end=orbit_end(pr, sol))
-    state_rel = np.max(np.abs(Xd - Y[:n_x]), axis=1) / np.maximum(np.max(np.abs(Y[:n_x]), axis=1), 1e-300)
-    lam_i = Yn[n:n + n_x]
-    costate_rel = np.max(np.abs(sol.lam - lam_i), axis=1) / np.maximum(np.max(np.abs(lam_i), axis=1), 1e-300)
+    state_rel = _relative(Xd, Y[:n_x])
+    costate_rel = _relative(sol.lam, Yn[n:n + n_x])
 
     sw_d = np.cumsum(sol.durations)[:-1]
     sw_i = np.cumsum(orbit.durations)[:-1]

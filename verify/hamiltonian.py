@@ -63,7 +63,9 @@ class HamiltonianSystem:
     ell, f, f_x, ell_x : the running cost, the (augmented) dynamics and their x-Jacobians
     """
 
-    def __init__(self, problem: PeriodicProblem, control_guess=None):
+    def __init__(self, problem: PeriodicProblem, control_guess=None, elimination: str = "auto"):
+        """control_guess: where Newton's method starts (the direct solution's mean controls);
+        elimination="newton" forces the Newton path even for a quadratic H (a test of it)."""
         self.problem = problem
         pr = problem
         self.n_x = pr.n_x + pr.n_p
@@ -77,7 +79,9 @@ class HamiltonianSystem:
         self._H = pr.ell + ca.dot(self._lam, self._f)
         self.K = symplectic_K(self.n_x)
         syms = [self._y, pr.u, pr.T]
-        if is_quadratic_in(self._H, pr.u, syms):
+        if elimination not in ("auto", "newton"):
+            raise ValueError(f"elimination must be auto or newton, got {elimination!r}")
+        if elimination == "auto" and is_quadratic_in(self._H, pr.u, syms):
             self._closed_form()
         else:
             self._newton(control_guess)

@@ -39,21 +39,54 @@ def _active_rows(nlp: PeriodicCollocationNLP, z, lam_g, lam_x):
     return eq_g, fixed
 
 
+def _sparse(dm) -> "np.ndarray":
+    """A CasADi DM as a scipy sparse matrix (its dense conversion costs seconds at 4000^2)."""
+    import scipy.sparse as sp
+    return sp.csc_matrix(dm.sparse()) if hasattr(dm, "sparse") else sp.csc_matrix(np.asarray(dm))
+
+
+def null_space(A: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the null space of A (dense, rows ~ constraints).
+
+    Householder QR of A^T is three times cheaper than an SVD; when its R shows a rank
+    deficiency (a tiny diagonal entry), the SVD decides the rank instead.
+    """
+    import scipy.linalg as sla
+    m, n = A.shape
+    if m == 0:
+        return np.eye(n)
+    Q, R = sla.qr(A.T, mode="full")
+    d = np.abs(np.diag(R))
+    if d.size and d.min() > 1e-10 * d.max():
+        return Q[:, m:]
+    _, sv, Vt = np.linalg.svd(A)
+    rank = int(np.sum(sv > 1e-10 * sv[0]))
+    return Vt[rank:].T
+
+
 def reduced_hessian(nlp: PeriodicCollocationNLP, z, lam_g, lam_x=None) -> dict:
-    """Lowest eigenvalues of the reduced Hessian at (z, lam_g), scaled by the grid size."""
+    """Lowest eigenvalues of the reduced Hessian at (z, lam_g), scaled by the grid size.
+
+    Fixed variables and variables at an active bound are held (their columns are dropped);
+    the other active constraints and every equality form the rows of A.
+    """
     lam_x = np.zeros(z.size) if lam_x is None else np.asarray(lam_x, float)
+    lam_g = np.asarray(lam_g, float)
     lam = ca.MX.sym("lam_g", nlp.g.shape[0])
     L = nlp.f + ca.dot(lam, nlp.g)
     fun = ca.Function("second_order", [nlp.z, lam], [ca.hessian(L, nlp.z)[0], ca.jacobian(nlp.g, nlp.z),
                                                      ca.gradient(nlp.f, nlp.z)])
-    H, Jg, gf = (np.asarray(v) for v in fun(z, lam_g))
-    kkt = float(np.max(np.abs(gf.ravel() + Jg.T @ lam_g + lam_x)))
-    eq_g, fixed = _active_rows(nlp, z, np.asarray(lam_g), lam_x)
-    A = np.vstack([Jg[eq_g], np.eye(z.size)[fixed]])
-    _, sv, Vt = np.linalg.svd(A)
-    rank = int(np.sum(sv > 1e-10 * sv[0]))
-    Z = Vt[rank:].T
-    ev = np.linalg.eigvalsh(Z.T @ H @ Z) if Z.shape[1] else np.array([np.inf])
+    H, Jg, gf = fun(z, lam_g)
+    H, Jg, gf = _sparse(H), _sparse(Jg), np.asarray(gf).ravel()
+    eq_g, fixed = _active_rows(nlp, z, lam_g, lam_x)
+    free = ~fixed
+    # Stationarity in the variables that are free to move (a held variable's gradient is
+    # taken up by its bound multiplier).
+    kkt = float(np.max(np.abs((gf + Jg.T @ lam_g + lam_x)[free]), initial=0.0))
+    A = Jg[eq_g][:, free].toarray()
+    Z = null_space(A)
+    HZ = H[free][:, free] @ Z
+    ev = np.linalg.eigvalsh(Z.T @ HZ) if Z.shape[1] else np.array([np.inf])
     n = nlp.grid.n
     return {"n_points": int(n), "null_space_dimension": int(Z.shape[1]), "kkt_residual": kkt,
             "active_inequalities": int(np.sum(eq_g & (nlp.lbg < nlp.ubg)) + np.sum(fixed & (nlp.lbx < nlp.ubx))),
@@ -115,7 +148,7 @@ def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = 
     results, resolves = [], []
     for grid in (sol.grid, refined_grid(sol.grid)):
         nlp = PeriodicCollocationNLP(problem, grid, sol.level_values, bounds,
-                                     dict(solver or {}, print_level=0), warm_start=True)
+                                     dict(solver or {}, print_level=0), warm_start=False)
         res = nlp.solve(guess_from_solution(grid, sol, problem))
         resolves.append({"n_points": int(grid.n), "status": res.status, "J": res.J,
                          "active_bounds": res.active_bounds})
