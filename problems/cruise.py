@@ -59,7 +59,7 @@ def peak_altitude_mach(view: OrbitView) -> float:
     The crest is bracketed by the samples around the highest one and located as
     the root of gamma on the view's dense interpolant.
     """
-    from scipy.optimize import brentq   # imported here: it costs 0.2 s at start-up
+    from .roots import brent_root
     h, gamma = view.state("h_bar"), view.state("gamma")
     k = int(np.argmax(h))
     same = np.nonzero(view.arc == view.arc[k])[0]
@@ -69,8 +69,7 @@ def peak_altitude_mach(view: OrbitView) -> float:
     g_index = view.problem.state_names.index("gamma")
     if view.dense is None or not gamma[lo] * gamma[hi] < 0:
         return float(view.state("M")[k])
-    s_peak = brentq(lambda s: float(view.dense(np.array([s]))[g_index, 0]), s_lo, s_hi,
-                    xtol=1e-14, rtol=1e-14)
+    s_peak = brent_root(lambda s: float(view.dense(np.array([s]))[g_index, 0]), s_lo, s_hi)
     return float(view.dense(np.array([s_peak]))[M_index, 0])
 
 

@@ -42,7 +42,7 @@ def test_periodic_grid_solves_forced_linear_ode_spectrally():
         g = OrbitGrid((PhaseMesh.uniform(2, N), PhaseMesh.uniform(3, N)))
         r = g.ranges(durations)
         s = g.dtau_scale(durations)
-        A = g.D.toarray() / s[:, None] + np.eye(g.n)
+        A = g.D / s[:, None] + np.eye(g.n)
         x = np.linalg.solve(A, np.cos(w * r))
         exact = (np.cos(w * r) + w * np.sin(w * r)) / (1 + w**2)
         errs.append(np.max(np.abs(x - exact)))

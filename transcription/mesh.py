@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 
 from .lgr import lgr_differentiation_matrix, lgr_nodes, interpolation_matrix, state_points
 
@@ -78,9 +77,11 @@ class OrbitGrid:
         LGR weight of each point on its segment's reference interval [-1, 1].
     phase_position : ndarray, shape (n,)
         Position of each point within its phase, in [0, 1).
-    D : scipy.sparse.csr_matrix, shape (n, n)
+    D : ndarray, shape (n, n)
         (D @ X)[k] is dX/dtau at point k of its segment, using the state
         points of that segment and the first point of the next one (cyclic).
+        Dense here (n is a few hundred); D_triplets holds its nonzeros, from which
+        the NLP builds a CasADi sparse matrix (scipy.sparse would cost 0.1 s to import).
     wrap : ndarray, shape (n,)
         The part of column 0 of D that multiplies the orbit's end point (the last
         segment's +1 point, identified with point 0 for a periodic state); a state
@@ -94,7 +95,8 @@ class OrbitGrid:
     weights: np.ndarray = field(init=False)
     phase_position: np.ndarray = field(init=False)
     segment_index: np.ndarray = field(init=False)
-    D: sp.csr_matrix = field(init=False)
+    D: np.ndarray = field(init=False)
+    D_triplets: tuple = field(init=False)
     wrap: np.ndarray = field(init=False)
 
     def __post_init__(self):
@@ -127,7 +129,9 @@ class OrbitGrid:
                 seg_counter += 1
                 k0 += N
         # n == 1 would alias a segment's end onto its start; duplicates are summed.
-        D = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        D = np.zeros((n, n))
+        np.add.at(D, (np.asarray(rows), np.asarray(cols)), np.asarray(vals))
+        nz = np.nonzero(D)
         object.__setattr__(self, "n", n)
         object.__setattr__(self, "phase_index", np.asarray(phase_index))
         object.__setattr__(self, "segment_fraction", np.asarray(seg_frac))
@@ -135,6 +139,7 @@ class OrbitGrid:
         object.__setattr__(self, "phase_position", np.asarray(position))
         object.__setattr__(self, "segment_index", np.asarray(seg_index))
         object.__setattr__(self, "D", D)
+        object.__setattr__(self, "D_triplets", (nz[0], nz[1], D[nz]))
         object.__setattr__(self, "wrap", wrap)
 
     @property

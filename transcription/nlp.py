@@ -263,7 +263,8 @@ class PeriodicCollocationNLP:
     def _defects(self, X, X_end, F, dr_dtau):
         """D X - (ds/dtau) F, with the end of each state as its boundary says."""
         grid, pr = self.grid, self.problem
-        Dt = ca.DM(grid.D.T.tocsc())
+        rows, cols, vals = grid.D_triplets
+        Dt = ca.DM(ca.Sparsity.triplet(grid.n, grid.n, list(cols), list(rows)), vals)   # D^T
         defects = ca.mtimes(X, Dt)
         wrap = ca.DM(grid.wrap).T                                      # (1, n)
         shift = pr.shift_vector()

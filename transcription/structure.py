@@ -99,7 +99,7 @@ def locate_switches(grid: OrbitGrid, durations, H_T: np.ndarray, low: str = "min
     Returns a list of (range, level after the switch, how it was located,
     index of the grid point before it).
     """
-    from scipy.optimize import brentq
+    from problems.roots import brent_root
 
     durations = np.asarray(durations, float)
     r = grid.ranges(durations)
@@ -115,7 +115,7 @@ def locate_switches(grid: OrbitGrid, durations, H_T: np.ndarray, low: str = "min
         located = "root of H_T (costates from multipliers) on its collocation interpolant"
         try:
             if fun(ra) * fun(rb) < 0:
-                root = brentq(fun, ra, rb, xtol=1e-14, rtol=1e-14)
+                root = brent_root(fun, ra, rb)
             else:
                 raise ValueError
         except ValueError:
@@ -135,6 +135,37 @@ def structure_from_solution(problem, grid: OrbitGrid, res: NLPResult,
     return structure_from_switching(grid, res.durations, _switching_values(problem, res), res.T_nodes,
                                     problem.levels[low], problem.levels[high], min_arc_fraction,
                                     rapid_window_fraction, names=(low, high))
+
+
+def rapid_switching(sw: list, period: float, window_fraction: float) -> list:
+    """Windows with more than three switches (a possible singular arc)."""
+    rapid = []
+    ranges = np.array([s[0] for s in sw])
+    window = window_fraction * period
+    for i in range(len(sw)):
+        inside = np.sum(np.mod(ranges - ranges[i], period) < window)
+        if inside > 3:
+            rapid.append({"from": float(ranges[i]), "to": float(ranges[i] + window),
+                          "switches": int(inside)})
+    return rapid
+
+
+def merge_short_arcs(sw: list, period: float, min_arc_fraction: float) -> list:
+    """Drop (in place) arcs too short to resolve; their neighbours merge.  Returns them."""
+    dropped = []
+    changed = True
+    while changed and len(sw) > 2:
+        changed = False
+        for i in range(len(sw)):
+            length = np.mod(sw[(i + 1) % len(sw)][0] - sw[i][0], period)
+            if length < min_arc_fraction * period:
+                dropped.append({"level": sw[i][1], "starts_at": sw[i][0], "duration": float(length)})
+                # The arc and its two switches vanish.
+                for j in sorted({i, (i + 1) % len(sw)}, reverse=True):
+                    del sw[j]
+                changed = True
+                break
+    return dropped
 
 
 def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_nodes: np.ndarray,
@@ -163,29 +194,8 @@ def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_node
                          [Switch(0.0, level, level, "no sign change of H_T")], 0.0, period,
                          interior_thrust_points=interior)
     sw.sort(key=lambda s: s[0])
-    # Rapid switching: more than three switches inside one window.
-    rapid = []
-    ranges = np.array([s[0] for s in sw])
-    window = rapid_window_fraction * period
-    for i in range(len(sw)):
-        inside = np.sum(np.mod(ranges - ranges[i], period) < window)
-        if inside > 3:
-            rapid.append({"from": float(ranges[i]), "to": float(ranges[i] + window),
-                          "switches": int(inside)})
-    # Merge arcs that are too short to resolve.
-    dropped = []
-    changed = True
-    while changed and len(sw) > 2:
-        changed = False
-        for i in range(len(sw)):
-            length = np.mod(sw[(i + 1) % len(sw)][0] - sw[i][0], period)
-            if length < min_arc_fraction * period:
-                dropped.append({"thrust": sw[i][1], "starts_at": sw[i][0], "duration": float(length)})
-                # The arc and its two switches vanish; its neighbours merge.
-                for j in sorted({i, (i + 1) % len(sw)}, reverse=True):
-                    del sw[j]
-                changed = True
-                break
+    rapid = rapid_switching(sw, period, rapid_window_fraction)
+    dropped = merge_short_arcs(sw, period, min_arc_fraction)
     # Start at the switch into the first arc of the highest level.
     starts = [i for i, s in enumerate(sw) if s[1] == high] or [0]
     i0 = starts[0]

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from transcription.interrupt import check as check_interrupt
 from .hamiltonian import HamiltonianSystem
@@ -87,7 +87,8 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
                   t_eval=None, method: str | None = None) -> ArcResult:
     """Integrate y' = K H_y over an arc of constant thrust T and given length.
 
-    method: "cvodes" or "dop853"; by default hs.integrator ("dop853" unless
+    method: "cvodes", "dop853" (the one-call-per-step stepper of dop853.py) or "scipy"
+    (solve_ivp's DOP853, the reference); by default hs.integrator ("dop853" unless
     set) for a plain variational pass, and DOP853 whenever samples or dense
     output are asked for.
     """
@@ -114,26 +115,53 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
                          z[N_Y + N_Y * N_Y + 1:], 0)
     if variational:
         z0 = np.concatenate([y0, np.eye(N_Y).ravel(order="F"), [0.0], np.zeros(N_Y)])
-        fun = _wrap(hs.variational_with_cost, T)
     else:
         z0 = np.concatenate([y0, [0.0]])
-        fun = _wrap(hs.rhs_with_cost, T)
     if length <= 0:
         raise ValueError(f"arc length must be positive, got {length}")
     if t_eval is not None and t_eval[-1] != length:
         raise ValueError("t_eval must end at the arc length, so the last sample is the arc's end")
-    sol = solve_ivp(fun, (0.0, float(length)), z0, method="DOP853", rtol=rtol, atol=atol,
-                    dense_output=dense, t_eval=t_eval)
-    if not sol.success:
-        raise RuntimeError(f"arc integration failed: {sol.message}")
-    end = sol.y[:, -1]
-    samples = sol.y if t_eval is not None else None
-    dense_out = sol.sol if dense else None
-    z = end
+    if method == "scipy":
+        z, nfev, dense_out = _scipy_dop853(hs, z0, T, length, variational, dense or t_eval is not None,
+                                           rtol, atol)
+    else:
+        try:
+            z, nfev, dense_out = _stepper(hs, variational).integrate(
+                z0, float(T), float(length), rtol, atol, dense=dense or t_eval is not None)
+        except RuntimeError as exc:
+            check_interrupt()
+            raise RuntimeError(f"arc integration failed: {exc}") from None
+    samples = None
+    if t_eval is not None:
+        samples = dense_out(np.asarray(t_eval, float))
+        samples[:, -1] = z
+    dense_out = dense_out if dense else None
     if variational:
         return ArcResult(z[:N_Y], float(z[N_Y + N_Y * N_Y]), z[N_Y:N_Y + N_Y * N_Y].reshape(
-            (N_Y, N_Y), order="F"), z[N_Y + N_Y * N_Y + 1:], sol.nfev, dense_out, samples)
-    return ArcResult(z[:N_Y], float(z[N_Y]), None, None, sol.nfev, dense_out, samples)
+            (N_Y, N_Y), order="F"), z[N_Y + N_Y * N_Y + 1:], nfev, dense_out, samples)
+    return ArcResult(z[:N_Y], float(z[N_Y]), None, None, nfev, dense_out, samples)
+
+
+def _stepper(hs: HamiltonianSystem, variational: bool):
+    """The system's DOP853 stepper (cached): one CasADi call per step."""
+    cache = hs.__dict__.setdefault("_dop853", {})
+    if variational not in cache:
+        from .dop853 import Dop853
+        fun = hs.variational_with_cost if variational else hs.rhs_with_cost
+        cache[variational] = Dop853(fun, fun.size1_in(0), kind=ca.MX)
+    return cache[variational]
+
+
+def _scipy_dop853(hs, z0, T, length, variational, dense, rtol, atol):
+    """SciPy's solve_ivp DOP853 with the RHS called from Python (the reference of the
+    stepper above; 8x slower)."""
+    from scipy.integrate import solve_ivp
+    fun = _wrap(hs.variational_with_cost if variational else hs.rhs_with_cost, T)
+    sol = solve_ivp(fun, (0.0, float(length)), z0, method="DOP853", rtol=rtol, atol=atol,
+                    dense_output=dense)
+    if not sol.success:
+        raise RuntimeError(f"arc integration failed: {sol.message}")
+    return sol.y[:, -1], sol.nfev, sol.sol
 
 
 class DenseOrbit:

@@ -171,13 +171,19 @@ def _cost_derivatives(prop, hs, values, G, dy_dDelta, P, Q, period, mayer):
             dQ[hs.n_y + j] += prop.cost_ys[k] @ dy_dDelta(k, j)
     for j in range(P):
         dQ[hs.n_y + j] += float(hs.ell(prop.y_starts[j + 1], values[j]))
+    return _mayer_derivatives(dQ, Q, period, mayer, hs.n_y, hs.n_y)
+
+
+def _mayer_derivatives(dQ, Q, period, mayer, n_y, first_arc) -> tuple:
+    """dJ/dw and dH_free/dw from dQ/dw: J = mayer + Q/s_p, H_free = Q/s_p - psi; y(0) is
+    w[:n_y] and the arc lengths start at w[first_arc]."""
     d_avg = dQ / period
-    d_avg[hs.n_y:] -= Q / period**2
+    d_avg[first_arc:] -= Q / period**2
     dJ, dH = d_avg.copy(), d_avg.copy()
-    dJ[:hs.n_y] += mayer["phi_y"]
-    dJ[hs.n_y:] += mayer["phi_s"]
-    dH[:hs.n_y] -= mayer["psi_y"]
-    dH[hs.n_y:] -= mayer["psi_s"]
+    dJ[:n_y] += mayer["phi_y"]
+    dJ[first_arc:] += mayer["phi_s"]
+    dH[:n_y] -= mayer["psi_y"]
+    dH[first_arc:] -= mayer["psi_s"]
     return dJ, dH
 
 
@@ -213,6 +219,15 @@ def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, values, H_target
     R = np.concatenate(R)
     if not want_jacobian:
         return R, None, prop, J, H0
+    Jac = _jacobian(hs, prop, values, (B0, BE, Bs), sw, y0, Q, period, mayer, H_target,
+                    period_target, anchor)
+    return R, Jac, prop, J, H0
+
+
+def _jacobian(hs, prop, values, bc_jac, sw, y0, Q, period, mayer, H_target, period_target, anchor):
+    """dR/dw from the arc transitions: boundary rows, switch rows, the H row, the anchor."""
+    P, n_y = len(values), hs.n_y
+    B0, BE, Bs = bc_jac
     G, dy_dDelta = _sensitivities(prop, hs, values, P)
 
     def row_of(grad_y_at_k, k):
@@ -223,21 +238,25 @@ def residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, values, H_target
     if P > 1:
         rows += [row_of(sw * hs.switching_gradient(prop.y_starts[k], values[k]), k)[None, :]
                  for k in range(P)]
-    dJ, dH = _cost_derivatives(prop, hs, values, G, dy_dDelta, P, Q, period, mayer)
-    rowH = np.zeros(n_y + P)
-    if period_target is not None:
-        rowH[n_y:] = 1.0
-    else:
-        rowH[:n_y] = np.asarray(hs.H_y(y0, values[0])).ravel()
-        if H_target is None:
-            rowH -= dH
-    rows.append(rowH[None, :])
-    prop.dJ, prop.dH_free = dJ, dH
+    prop.dJ, prop.dH_free = _cost_derivatives(prop, hs, values, G, dy_dDelta, P, Q, period, mayer)
+    rows.append(_H_row(hs, y0, values[0], prop.dH_free, n_y, P, H_target, period_target)[None, :])
     if anchor is not None:
         r = np.zeros((1, n_y + P))
         r[0, anchor[0]] = 1.0
         rows.append(r)
-    return R, np.vstack(rows), prop, J, H0
+    return np.vstack(rows)
+
+
+def _H_row(hs, y0, T0, dH, n_y, P, H_target, period_target) -> np.ndarray:
+    """The gradient of the last condition: the period, H - H_target, or H - H_free."""
+    row = np.zeros(n_y + P)
+    if period_target is not None:
+        row[n_y:] = 1.0
+        return row
+    row[:n_y] = np.asarray(hs.H_y(y0, T0)).ravel()
+    if H_target is None:
+        row -= dH
+    return row
 
 
 def shoot(hs: HamiltonianSystem, y0, durations, values, levels=None, H_target=None,
@@ -385,13 +404,7 @@ def multiple_residual_and_jacobian(hs: HamiltonianSystem, w: np.ndarray, values,
         r += P
     mayer = bc.mayer(Y[0], period)
     J = mayer["phi"] + Q / period
-    d_avg = dQ / period
-    d_avg[n_y * N:] -= Q / period**2
-    dJ, dH = d_avg.copy(), d_avg.copy()
-    dJ[:n_y] += mayer["phi_y"]
-    dJ[n_y * N:] += mayer["phi_s"]
-    dH[:n_y] -= mayer["psi_y"]
-    dH[n_y * N:] -= mayer["psi_s"]
+    dJ, dH = _mayer_derivatives(dQ, Q, period, mayer, n_y, n_y * N)
     H0 = hs.hamiltonian(Y[0], values[0])
     if period_target is not None:
         R[r] = period - period_target

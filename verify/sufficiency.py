@@ -235,8 +235,31 @@ def second_order_tests(hs, shot, grid_points_per_arc) -> dict:
     by_cand = [{"candidate": c.describe(), "bounded": c.bounded,
                 "J_riri": [v["J_riri"] for v in _curvatures(hs, orbit, c, mono, Phi_grid, arc_grid, Phi_end)]}
                for c in real_sym] if P > 1 else []
+    conditions = _second_order_conditions(good, chosen, cands, spec, drp_dH, curv, P)
+    sym = symplectic_defect(mono.Phi, hs.K)
+    report = {
+        "symplectic_defect": sym,
+        # Relative to |Phi|^2: the absolute defect grows with the monodromy of unstable orbits.
+        "symplectic_defect_relative": sym / max(1.0, float(np.linalg.norm(mono.Phi, 2)) ** 2),
+        "flow_eigenvector_defect": flow_eigenvector_defect(mono),
+        "eigenvalues": [[float(z.real), float(z.imag)] for z in spec.eigenvalues],
+        "unity_pair": [[float(z.real), float(z.imag)] for z in spec.unity_pair],
+        "reciprocal_defect": spec.reciprocal_defect, "d_period_d_H": drp_dH,
+        "switch_curvature": curv, "switch_curvature_by_candidate": by_cand,
+        "riccati_candidates": [
+            {"eigenvalues": c.describe(), "real": c.real, "graph": c.P0 is not None,
+             "symmetry_defect": c.symmetry_defect if c.P0 is not None else None,
+             "residual_eq16": c.residual if c.P0 is not None else None,
+             "bounded": c.bounded, "min_graph_sigma": c.min_graph_sigma if c.P0 is not None else None,
+             "det_sign_changes": c.det_sign_changes} for c in cands]}
+    return {"conditions": conditions, "report": report, "candidates": cands,
+            "transition": (r_grid, Phi_grid, arc_grid, Phi_end)}
+
+
+def _second_order_conditions(good, chosen, cands, spec, drp_dH, curv, P) -> dict:
+    """Conditions (ii)-(v) with their figures."""
     coupled = np.isfinite(drp_dH) and abs(drp_dH) > 1e-8
-    conditions = {
+    return {
         "riccati": {
             "pass": bool(good), "chosen": chosen.describe() if chosen else None,
             "min_sigma_X1": chosen.min_sigma_X1 if chosen else None,
@@ -256,24 +279,6 @@ def second_order_tests(hs, shot, grid_points_per_arc) -> dict:
         "switch_curvature": {"pass": bool(P == 1 or (curv and all(c["J_riri"] > 0 for c in curv))),
                              "values": [c["J_riri"] for c in curv], "with_bounded_P": bool(good)},
     }
-    sym = symplectic_defect(mono.Phi, hs.K)
-    report = {
-        "symplectic_defect": sym,
-        # Relative to |Phi|^2: the absolute defect grows with the monodromy of unstable orbits.
-        "symplectic_defect_relative": sym / max(1.0, float(np.linalg.norm(mono.Phi, 2)) ** 2),
-        "flow_eigenvector_defect": flow_eigenvector_defect(mono),
-        "eigenvalues": [[float(z.real), float(z.imag)] for z in spec.eigenvalues],
-        "unity_pair": [[float(z.real), float(z.imag)] for z in spec.unity_pair],
-        "reciprocal_defect": spec.reciprocal_defect, "d_period_d_H": drp_dH,
-        "switch_curvature": curv, "switch_curvature_by_candidate": by_cand,
-        "riccati_candidates": [
-            {"eigenvalues": c.describe(), "real": c.real, "graph": c.P0 is not None,
-             "symmetry_defect": c.symmetry_defect if c.P0 is not None else None,
-             "residual_eq16": c.residual if c.P0 is not None else None,
-             "bounded": c.bounded, "min_graph_sigma": c.min_graph_sigma if c.P0 is not None else None,
-             "det_sign_changes": c.det_sign_changes} for c in cands]}
-    return {"conditions": conditions, "report": report, "candidates": cands,
-            "transition": (r_grid, Phi_grid, arc_grid, Phi_end)}
 
 
 def _not_applicable(reasons: list) -> dict:
