@@ -291,8 +291,13 @@ def run_family(cfg: FamilyConfig, log=print, checkpoint=None, every: int = 10) -
         raise
 
 
-def trace_family(config, log=None, checkpoint=None, every: int = 10) -> FamilyResult:
-    """The library entry point: a family config (path) in, a FamilyResult out."""
+def trace_family(config, log=None, checkpoint=None, every: int = 10,
+                 members: int | None = None) -> FamilyResult:
+    """The library entry point: a family config (a path or a FamilyConfig) in, a FamilyResult
+    out.  members caps the members per branch (the config's continuation.members)."""
+    import os
     from .config import load_family_config
-    cfg = load_family_config(config) if isinstance(config, str) else config
+    cfg = load_family_config(os.fspath(config)) if isinstance(config, (str, os.PathLike)) else config
+    if members is not None:
+        cfg.settings.max_members = int(members)
     return run_family(cfg, log or (lambda *a: None), checkpoint, every)

@@ -304,3 +304,19 @@ def test_verify_on_dynamic_soaring_says_what_it_can_conclude(soaring, tmp_path, 
     assert rep["direct_second_variation"]["positive"]
     assert rep["kkt_residual"] < 1e-8
     assert "load_factor upper is active" in out and "do not apply" in out
+
+
+@pytest.mark.slow
+def test_the_readme_python_api_example_runs(monkeypatch, capsys):
+    text = open(os.path.join(ROOT, "README.md")).read()
+    section = text[text.index("## Python API"):]
+    code = section[section.index("```python") + len("```python"):section.index("```", section.index("```python") + 9)]
+    monkeypatch.chdir(ROOT)
+    namespace = {}
+    exec(compile(code, "README.md (Python API)", "exec"), namespace)
+    out = capsys.readouterr().out.splitlines()
+    assert float(out[0].split()[0]) == pytest.approx(1.7570834181366, rel=1e-11)
+    assert out[1].startswith("locally_minimizing - conditions (i)-(v) hold")
+    assert namespace["family"].complete and len(namespace["family"].members) == 15
+    assert namespace["run"].to_dict()["status"] == "optimal"
+    assert namespace["check"].to_dict()["verdict"] == "locally_minimizing"
