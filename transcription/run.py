@@ -338,6 +338,8 @@ def _add_extras(summary, problem, sol, period_fixed) -> None:
         extras[problem.family_label[0]] = float(problem.family_label[1](view))
     summary.update(extras)
     summary["extras"] = sorted(extras)
+    if problem.family_label is not None:
+        summary["family_label"] = problem.family_label[0]
     if warnings:
         summary.setdefault("warnings", []).extend(warnings)
 

@@ -1,0 +1,177 @@
+"""YAML sweep configurations, checked key by key like every other config.
+
+    name: sweep_tmax_k
+    base: flat_earth.yaml            # a run config, relative to this file
+    grid:                            # or points: [{T_max: 4.5e4, K: 0.8}, ...]
+      T_max: [40000, 60000, 11]      # [lo, hi, n] ...
+      K: {values: [0.6, 0.8, 1.0]}   # ... or explicit values (a plain list of any other length)
+      bounds.M.upper: [8, 12, 3]     # a bound: bounds.<name>.lower, .upper or .both
+    verify: true
+
+A swept name is a parameter of the base run's problem (any builtin or problem file) or
+a bound of the base run, bounds.<name>.<side>; `both` sets lower = upper (e.g. a fixed
+period).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from transcription.checks import ConfigError, check_bool, check_mapping, read_yaml
+
+BOUND_SIDES = ("lower", "upper", "both")
+TOP_KEYS = {"name", "base", "grid", "points", "verify", "output"}
+
+
+@dataclass
+class SweepConfig:
+    name: str
+    path: str
+    base_path: str
+    base_data: dict
+    names: list                      # swept names, in order
+    points: list                     # list of dicts name -> value
+    verify: bool = True
+    plots: bool = True
+    text: str = ""
+    base_values: dict = field(default_factory=dict)   # the base run's value of each name
+    base_bounds: dict = field(default_factory=dict)   # bound name -> the base run's (lo, hi)
+
+    @property
+    def base_dir(self) -> str:
+        return os.path.dirname(os.path.abspath(self.base_path))
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def axis_values(src: str, key: str, spec) -> list:
+    """The values of one grid axis: [lo, hi, n], {values: [...]}, or a plain list."""
+    if isinstance(spec, dict):
+        spec = check_mapping(src, key, spec, {"values"}).get("values")
+        explicit = True
+    else:
+        explicit = not (isinstance(spec, list) and len(spec) == 3)
+    if not isinstance(spec, list) or not spec:
+        raise ConfigError(src, key, "[lo, hi, n], {values: [...]} or a non-empty list of numbers", spec)
+    if explicit:
+        if not all(_number(v) for v in spec):
+            raise ConfigError(src, key, "a list of numbers", spec)
+        return [float(v) for v in spec]
+    lo, hi, n = spec
+    if not (_number(lo) and _number(hi)):
+        raise ConfigError(src, key, "[lo, hi, n] with numbers lo and hi", spec)
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise ConfigError(src, key, "[lo, hi, n] with n a positive integer (the number of values)", spec)
+    if n == 1 and lo != hi:
+        raise ConfigError(src, key, "n = 1 only with lo = hi (one value)", spec)
+    return [float(v) for v in np.linspace(lo, hi, n)]
+
+
+def _points(src: str, data: dict) -> tuple:
+    if ("grid" in data) == ("points" in data):
+        raise ConfigError(src, "grid", "exactly one of grid (axes) or points (a list of mappings)",
+                          show_got=False)
+    if "grid" in data:
+        grid = data["grid"]
+        if not isinstance(grid, dict) or not grid:
+            raise ConfigError(src, "grid", "a non-empty mapping of swept names to values", grid)
+        names = list(grid)
+        axes = [axis_values(src, f"grid.{k}", grid[k]) for k in names]
+        return names, [dict(zip(names, combo)) for combo in itertools.product(*axes)]
+    raw = data["points"]
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(src, "points", "a non-empty list of mappings name -> value", raw)
+    names = list(raw[0]) if isinstance(raw[0], dict) else []
+    points = []
+    for i, p in enumerate(raw):
+        if not isinstance(p, dict) or not p or set(p) != set(names):
+            raise ConfigError(src, f"points[{i}]", f"a mapping with the keys {names}", p)
+        for k, v in p.items():
+            if not _number(v):
+                raise ConfigError(src, f"points[{i}].{k}", "a number", v)
+        points.append({k: float(p[k]) for k in names})
+    return names, points
+
+
+def _check_names(src: str, names: list, base_cfg) -> dict:
+    """Every swept name is a parameter or a bound of the base run; returns the base values."""
+    from problems.loader import default_parameters, load_module
+    problem = base_cfg.problem
+    params = default_parameters(load_module(problem.spec), problem.spec.file or problem.spec.builtin)
+    bound_names = problem.bound_names() | {"phase_duration", "period"}
+    values, bounds = {}, {}
+    for name in names:
+        if name.startswith("bounds."):
+            parts = name.split(".")
+            if len(parts) != 3 or parts[1] not in bound_names or parts[2] not in BOUND_SIDES:
+                raise ConfigError(src, f"grid.{name}", f"bounds.<name>.<side> with a name of "
+                                  f"{sorted(bound_names)} and a side of {list(BOUND_SIDES)}", show_got=False)
+            key = parts[1]
+            lo, hi = base_cfg.bounds.get(key, problem.default_bounds.get(
+                key, problem.design_bounds.get(key, problem.path_bounds.get(key, (-math.inf, math.inf)))))
+            if parts[2] != "both" and not math.isfinite(hi if parts[2] == "lower" else lo):
+                raise ConfigError(src, f"grid.{name}", f"a finite {'upper' if parts[2] == 'lower' else 'lower'} "
+                                  f"bound of {key} in the base config (the other side stays as it is)",
+                                  show_got=False)
+            bounds[key] = (lo, hi)
+            values[name] = hi if parts[2] == "upper" else lo
+        elif name in params:
+            values[name] = float(problem.spec.parameters.get(name, params[name]))
+        else:
+            raise ConfigError(src, f"grid.{name}", f"a parameter of the base problem {sorted(params)} "
+                              "or bounds.<name>.<side>", show_got=False)
+    return values, bounds
+
+
+def load_sweep_config(path: str) -> SweepConfig:
+    from transcription.config import parse_config
+    src = path
+    text, data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
+    check_mapping(src, "", data, TOP_KEYS)
+    name = data.get("name", os.path.splitext(os.path.basename(path))[0])
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    if not isinstance(data.get("base"), str) or not data["base"]:
+        raise ConfigError(src, "base", "the path of a run config (relative to this file)", data.get("base"))
+    base_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), data["base"]))
+    if not os.path.isfile(base_path):
+        raise ConfigError(src, "base", "an existing run config (relative to this file)", base_path)
+    try:
+        _, base_data = read_yaml(base_path)
+        base_cfg = parse_config(base_data, base_path, os.path.dirname(base_path))
+    except ConfigError as exc:
+        raise ConfigError(src, "base", "a valid run config", str(exc)) from None
+    names, points = _points(src, data)
+    base_values, base_bounds = _check_names(src, names, base_cfg)
+    verify = check_bool(src, "verify", data.get("verify", True))
+    out = check_mapping(src, "output", data.get("output"), {"plots"})
+    plots = check_bool(src, "output.plots", out.get("plots", True))
+    return SweepConfig(name, path, base_path, base_data, names, points, verify, plots, text, base_values,
+                       base_bounds)
+
+
+def apply_overrides(data: dict, overrides: dict, base_bounds: dict) -> dict:
+    """A copy of a run config's YAML document with the swept values set."""
+    import copy
+    out = copy.deepcopy(data)
+    for name, value in overrides.items():
+        if name.startswith("bounds."):
+            _, key, side = name.split(".")
+            bounds = out.get("bounds") or {}
+            out["bounds"] = bounds
+            lo, hi = bounds.get(key, base_bounds[key])
+            bounds[key] = [value, value] if side == "both" else ([value, hi] if side == "lower" else [lo, value])
+        else:
+            problem = out.setdefault("problem", {}) or {}
+            out["problem"] = problem
+            params = problem.get("parameters") or {}
+            problem["parameters"] = dict(params, **{name: value})
+    return out
