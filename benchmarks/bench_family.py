@@ -23,7 +23,7 @@ sys.path.insert(0, ROOT)
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--members", type=int, default=200)
-    ap.add_argument("--integrator", default="cvodes")
+    ap.add_argument("--integrator", default="dop853")
     args = ap.parse_args()
     from families.config import load_family_config
     from families.run import run_family

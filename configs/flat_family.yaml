@@ -14,5 +14,5 @@ continuation:
 limits:
   mach: [2.0, 9.0]
 tests: eigenvalues      # per member; H = J crossings always get the full verifier
-integrator: cvodes      # corrector; each member is then polished on a DOP853 residual
+integrator: dop853      # compiled DOP853 for the corrector and every check (verify/compiled.py)
 crossings: true

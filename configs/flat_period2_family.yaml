@@ -17,4 +17,4 @@ continuation:
 limits:
   mach: [2.0, 9.0]
 tests: eigenvalues
-integrator: cvodes
+integrator: dop853

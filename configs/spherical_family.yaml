@@ -15,5 +15,5 @@ continuation:
 limits:
   mach: [1.5, 12.0]
 tests: eigenvalues
-integrator: cvodes     # corrector; each member is then polished on a DOP853 residual
+integrator: dop853      # compiled DOP853 for the corrector and every check (verify/compiled.py)
 crossings: true

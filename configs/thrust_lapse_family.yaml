@@ -11,5 +11,5 @@ continuation:
   members: 150
 limits:
   label: [2.0, 12.0]
-integrator: cvodes
+integrator: dop853
 crossings: true

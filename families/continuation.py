@@ -179,7 +179,10 @@ def numeric_extras(problem, view) -> dict:
 
 
 def correct(hs, v_pred, t, values, settings: ContinuationSettings):
-    """Gauss-Newton on [R(w; H); t.(v - v_pred)] = 0."""
+    """Gauss-Newton on [R(w; H); t.(v - v_pred)] = 0 on the variational pass, to settings.tol
+    scaled by |y|; then chord steps on the residual of the state-only DOP853 pass, the one the
+    member's own check integrates again, to a tenth of settings.tol (absolute), so that every
+    member's closure stays below settings.tol though |y| reaches ~17 at high Mach."""
     v = v_pred.copy()
     P, n_y = len(values), hs.n_y
     scale = max(1.0, np.max(np.abs(v[:n_y])))
@@ -195,11 +198,7 @@ def correct(hs, v_pred, t, values, settings: ContinuationSettings):
         if not np.all(np.isfinite(F)):
             return None, it, None, None, None
         if np.max(np.abs(R)) <= settings.tol * scale:
-            if getattr(hs, "integrator", "dop853") == "cvodes":
-                # A tenth of the corrector's tolerance: the member's closure is then
-                # below 1e-11 even on the long orbits at high Mach.
-                v = _polish_with_dop853(hs, v, v_pred, t, values, Jac, 0.1 * settings.tol * scale)
-            return v, it, Jac, prop, J
+            return _polish_with_dop853(hs, v, v_pred, t, values, Jac, 0.1 * settings.tol), it, Jac, prop, J
         if it == settings.max_newton:
             break
         v = v - np.linalg.lstsq(np.vstack([Jac, t]), F, rcond=None)[0]
@@ -207,11 +206,12 @@ def correct(hs, v_pred, t, values, settings: ContinuationSettings):
 
 
 def _polish_with_dop853(hs, v, v_pred, t, values, Jac, tol):
-    """Chord steps on the DOP853 residual after a CVODES correction.
+    """Chord steps on the residual of a state-only DOP853 pass.
 
-    CVODES closes an orbit only to ~1e-11 (its global error); a chord step
-    with the CVODES Jacobian on the residual of a state-only DOP853 pass brings
-    the closure to the DOP853 level (~1e-13) for the price of one pass.
+    After CVODES (whose closure stops near 1e-11) they bring the closure to the DOP853
+    level; after a DOP853 variational pass they make it the closure of the very pass the
+    member's check repeats (the variational pass rounds differently, and on an unstable
+    orbit that difference grows to ~1e-11).  One pass each, at most three.
     """
     A = np.vstack([Jac, t])
     for _ in range(3):

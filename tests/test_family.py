@@ -27,7 +27,7 @@ def flat_family(flat_run, tmp_path_factory):
     cfg = family_config(tmp, "flat_small", start={"solution": flat_run[1]},
                         continuation={"direction": "decreasing_mach", "step": 0.05, "max_step": 0.2,
                                       "members": 45},
-                        limits={"mach": [2.0, 9.0]}, integrator="cvodes")
+                        limits={"mach": [2.0, 9.0]}, integrator="dop853")
     run = run_family(cfg, log=lambda *a: None)
     return cfg, run, write_family(run, cfg, str(tmp / "out")), tmp / "out"
 
@@ -39,7 +39,7 @@ def spherical_family(tmp_path_factory):
                                                  "fix": "period"},
                         continuation={"direction": "decreasing_mach", "step": 0.05, "max_step": 0.2,
                                       "members": 45},
-                        limits={"mach": [1.5, 12.0]}, integrator="cvodes")
+                        limits={"mach": [1.5, 12.0]}, integrator="dop853")
     run = run_family(cfg, log=lambda *a: None)
     return cfg, run, write_family(run, cfg, str(tmp / "out")), tmp / "out"
 
@@ -180,7 +180,7 @@ def test_two_period_family_branches_off_at_period_doubling(flat_family, tmp_path
     logs = []
     cfg = family_config(tmp_path, "p2", start={"period_doubling": str(out / "family.npz"),
                                                "epsilon": 0.01},
-                        continuation={"step": 0.05, "members": 6}, integrator="cvodes")
+                        continuation={"step": 0.05, "members": 6}, integrator="dop853")
     p2 = run_family(cfg, log=logs.append)
     line = [l for l in logs if l.startswith("period doubling")][0]
     # The bisection ends where the pair meets at -1 (on one side it is a real pair, on the

@@ -99,9 +99,14 @@ def test_a_write_that_fails_after_the_solve_is_one_line_and_exit_2(tmp_path, cap
 @pytest.mark.slow
 @pytest.mark.parametrize("delay", [1.0, 2.5, 4.5])
 def test_sigint_stops_a_family_at_once_and_keeps_the_members(tmp_path, delay):
+    """A long family on CVODES, where CasADi used to swallow the interrupt inside its
+    integrator ("rhs failed: KeyboardInterrupt") and the run went on."""
     out = tmp_path / "fam"
-    cmd = [sys.executable, "-m", "families.cli", os.path.join(ROOT, "configs", "flat_family.yaml"),
-           "--out", str(out), "--no-plots", "--quiet"]
+    cfg = tmp_path / "long_family.yaml"
+    cfg.write_text(yaml.safe_dump({"start": {"config": FLAT_CONFIG}, "integrator": "cvodes",
+                                   "continuation": {"direction": "both", "members": 600},
+                                   "limits": {"mach": [2.0, 40.0]}}))
+    cmd = [sys.executable, "-m", "families.cli", str(cfg), "--out", str(out), "--no-plots", "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     assert proc.poll() is None, "the family finished before the signal"
@@ -134,7 +139,7 @@ def test_family_is_stored_every_few_members(flat_run, tmp_path):
     from families.run import run_family
     from families.store import write_family
     path = tmp_path / "small.yaml"
-    path.write_text(yaml.safe_dump({"start": {"solution": flat_run[1]}, "integrator": "cvodes",
+    path.write_text(yaml.safe_dump({"start": {"solution": flat_run[1]}, "integrator": "dop853",
                                     "continuation": {"direction": "decreasing_mach", "members": 12},
                                     "crossings": False}))
     cfg = load_family_config(str(path))

@@ -196,7 +196,7 @@ def test_a_new_problem_file_runs_optimize_verify_and_family(tmp_path):
     run = yaml.safe_load(open(os.path.join(CONFIGS, "thrust_lapse.yaml")))
     run["problem"]["file"] = "my_vehicle.py"
     (tmp_path / "my_vehicle.yaml").write_text(yaml.safe_dump(run))
-    fam = {"start": {"config": "my_vehicle.yaml"}, "integrator": "cvodes",
+    fam = {"start": {"config": "my_vehicle.yaml"}, "integrator": "dop853",
            "continuation": {"direction": "both", "members": 6}, "limits": {"label": [2.0, 12.0]}}
     (tmp_path / "my_family.yaml").write_text(yaml.safe_dump(fam))
     p = _run(["transcription.cli", "my_vehicle.yaml", "--quiet", "--no-plots"], tmp_path)

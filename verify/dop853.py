@@ -100,12 +100,13 @@ class DenseSolution:
 class Dop853:
     """Integrate y' = rhs(y, T) over [0, L] with SciPy's DOP853 control, a step per call."""
 
-    def __init__(self, rhs: ca.Function, n: int, kind=ca.SX):
+    def __init__(self, rhs: ca.Function, n: int, kind=ca.SX, dense_always: bool = False):
         self.rhs, self.n, self.kind = rhs, n, kind
+        self.dense_always = dense_always
         self._plain = self._dense = None
 
     def step(self, dense: bool) -> ca.Function:
-        if dense:
+        if dense or self.dense_always:
             if self._dense is None:
                 self._dense = step_function(self.rhs, self.n, True, self.kind)
             return self._dense
@@ -131,6 +132,7 @@ class Dop853:
     def integrate(self, y0, T: float, L: float, rtol: float, atol: float, dense: bool = False):
         """(y(L), number of right-hand-side evaluations, DenseSolution or None)."""
         fun = self.step(dense)
+        dense_step = dense or self.dense_always
         y = np.asarray(y0, float).copy()
         f = self.f(y, T)
         h_abs = self.initial_step(y, f, T, L, rtol, atol)
@@ -138,7 +140,8 @@ class Dop853:
         pieces = []
         while t < L:
             check_interrupt()
-            t, y, f, h_abs, piece, k = self._advance(fun, t, y, f, h_abs, T, L, rtol, atol, dense)
+            t, y, f, h_abs, piece, k = self._advance(fun, t, y, f, h_abs, T, L, rtol, atol, dense,
+                                                     dense_step)
             nfev += k
             if piece is not None:
                 pieces.append(piece)
@@ -147,7 +150,7 @@ class Dop853:
         return y, nfev, DenseSolution(np.array([p[0] for p in pieces]), np.array([p[1] for p in pieces]),
                                       np.array([p[2] for p in pieces]), np.array([p[3] for p in pieces]))
 
-    def _advance(self, fun, t, y, f, h_abs, T, L, rtol, atol, dense):
+    def _advance(self, fun, t, y, f, h_abs, T, L, rtol, atol, dense, dense_step):
         """One accepted step (retrying rejected ones), SciPy's controller."""
         rejected, nfev = False, 0
         while True:
@@ -158,7 +161,7 @@ class Dop853:
             h = t_new - t
             out = fun(y, f, h, T)
             y_new, f_new = np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
-            nfev += N_STAGES + (3 if dense else 0)
+            nfev += N_STAGES + (3 if dense_step else 0)
             if not (np.all(np.isfinite(y_new)) and np.all(np.isfinite(f_new))):
                 h_abs *= MIN_FACTOR
                 rejected = True

@@ -143,12 +143,17 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
 
 
 def _stepper(hs: HamiltonianSystem, variational: bool):
-    """The system's DOP853 stepper (cached): one CasADi call per step."""
+    """The system's DOP853 integrator (cached): compiled to C where a compiler is at hand
+    (verify/compiled.py), else one CasADi call per step (verify/dop853.py)."""
     cache = hs.__dict__.setdefault("_dop853", {})
     if variational not in cache:
+        from .compiled import compiled_stepper
         from .dop853 import Dop853
         fun = hs.variational_with_cost if variational else hs.rhs_with_cost
-        cache[variational] = Dop853(fun, fun.size1_in(0), kind=ca.MX)
+        n = fun.size1_in(0)
+        cache[variational] = (compiled_stepper(fun, n, dense_always=not variational)
+                              if hs.elimination != "newton" else None) \
+            or Dop853(fun, n, kind=ca.MX, dense_always=not variational)
     return cache[variational]
 
 
