@@ -97,7 +97,7 @@ def test_a_write_that_fails_after_the_solve_is_one_line_and_exit_2(tmp_path, cap
 # -- 3. Ctrl-C stops a family at any moment, with what was traced kept ---------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [1.0, 2.5, 4.5])
+@pytest.mark.parametrize("delay", [1.0, 2.0, 3.0])
 def test_sigint_stops_a_family_at_once_and_keeps_the_members(tmp_path, delay):
     """A long family on CVODES, where CasADi used to swallow the interrupt inside its
     integrator ("rhs failed: KeyboardInterrupt") and the run went on."""

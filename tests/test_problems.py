@@ -290,8 +290,18 @@ def test_dynamic_soaring_reaches_the_published_wind_gradient(soaring):
 
 
 @pytest.mark.slow
-def test_verify_on_dynamic_soaring_says_what_it_can_conclude(soaring, tmp_path, capsys):
-    _, path = soaring
+def test_verify_on_dynamic_soaring_says_what_it_can_conclude(tmp_path, capsys):
+    # A coarser mesh than the config's (24 x 6, not refined): the test is of what verify
+    # concludes, and its direct re-solves on this mesh and twice it cost a fifth.
+    from transcription import optimize
+    from transcription.solution import save_solution
+    data = yaml.safe_load(open(os.path.join(CONFIGS, "dynamic_soaring.yaml")))
+    data["mesh"] = {"segments": 24, "degree": 6}
+    data["problem"]["file"] = os.path.join(CONFIGS, "problems", "dynamic_soaring.py")
+    res = optimize(data)
+    assert res.summary["status"] == "optimal"
+    path = str(tmp_path / "solution.npz")
+    save_solution(res.solution, path)
     assert verify_main([path, "--json", str(tmp_path / "v.json")]) == 0
     out = capsys.readouterr().out
     rep = json.loads((tmp_path / "v.json").read_text())

@@ -12,9 +12,8 @@ from functools import lru_cache
 import numpy as np
 
 from problems import OrbitView, PeriodicProblem, ProblemIdentityError, rebuild
-from .guess import orbit_end
 from .mesh import interpolate_collocated
-from .solution import OrbitSolution
+from .solution import OrbitSolution, orbit_end
 
 ModelIdentityError = ProblemIdentityError     # the name the commands catch
 
@@ -59,7 +58,7 @@ def hamiltonian_values(problem: PeriodicProblem, sol: OrbitSolution):
     if problem.n_u:
         Huu = np.array(problem.control_hessian.map(n)(X, U, sol.lam, P, T)).reshape(
             problem.n_u, n, problem.n_u, order="F")
-        lc = np.array([np.linalg.eigvalsh(Huu[:, k, :]).min() for k in range(n)])
+        lc = np.linalg.eigvalsh(np.transpose(Huu, (1, 0, 2))).min(axis=1)
     else:
         lc = np.full(n, np.inf)
     return H, H_T, lc

@@ -8,7 +8,7 @@ from .checks import ConfigError
 from .config import GuessConfig, RunConfig
 from .mesh import OrbitGrid, interpolate_collocated
 from .nlp import Guess
-from .solution import OrbitSolution, SolutionFileError, load_solution
+from .solution import OrbitSolution, SolutionFileError, load_solution, orbit_end  # noqa: F401
 
 
 def _midpoint(bounds, fallback: float = 0.0) -> float:
@@ -104,14 +104,6 @@ def guess_from_solution(grid: OrbitGrid, stored: OrbitSolution, problem) -> Gues
     p = np.array([stored.design[n] for n in problem.design_names])
     return Guess(durations, X, U, X_end=np.asarray(stored.X_end, float), p=p,
                  lam_g=np.asarray(mu).ravel(order="F"))
-
-
-def orbit_end(problem, sol) -> np.ndarray:
-    """The state at s = s_p: the start, shifted where a state is shifted, X_end where open."""
-    open_states = [i for i, n in enumerate(problem.state_names) if not problem.boundary[n].closes]
-    end = sol.X[:, 0] + problem.shift_vector()
-    end[open_states] = sol.X_end
-    return end
 
 
 def initial_guess(cfg: RunConfig, grid: OrbitGrid, levels: list) -> tuple:

@@ -9,7 +9,8 @@ import numpy as np
 from problems import identity
 from .analysis import diagnostics, expected_H, solution_view
 from .config import RunConfig
-from .guess import build_guess, guess_from_solution, initial_guess, merged_bounds, orbit_end
+from .guess import build_guess, guess_from_solution, initial_guess, merged_bounds
+from .solution import orbit_end
 from .mesh import OrbitGrid, PhaseMesh
 from .nlp import Guess, NLPResult, PeriodicCollocationNLP
 from .refine import refine, segment_errors

@@ -91,6 +91,14 @@ class OrbitSolution:
         return self.grid.ranges(self.durations)
 
 
+def orbit_end(problem, sol) -> np.ndarray:
+    """The state at s = s_p: the start, shifted where a state is shifted, X_end where open."""
+    open_states = [i for i, n in enumerate(problem.state_names) if not problem.boundary[n].closes]
+    end = sol.X[:, 0] + problem.shift_vector()
+    end[open_states] = sol.X_end
+    return end
+
+
 def _phase_slices(grid: OrbitGrid):
     k0 = 0
     for ph in grid.phases:

@@ -29,7 +29,7 @@ DEFAULT_NODES = 8          # multiple-shooting nodes per arc when single shootin
 
 def direct_nodes(sol: OrbitSolution, K: int, problem) -> np.ndarray:
     """y at K equally spaced nodes of every arc of a stored solution, shape (P*K, n_y)."""
-    from transcription.guess import orbit_end
+    from transcription.solution import orbit_end
     from transcription.mesh import interpolate_collocated
     starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
     r = np.concatenate([starts[k] + sol.durations[k] * np.arange(K) / K

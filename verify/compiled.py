@@ -157,24 +157,31 @@ def _source(rhs: ca.Function, n: int, prefix: str, dense_always: bool = False) -
         "DENSE_ALWAYS", "1" if dense_always else "0")
 
 
-def _build(source: str, cc: str) -> str | None:
-    """The cached shared library of a source (compiled now if it is not there yet)."""
-    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[:1]
-    key = hashlib.sha256((source + " ".join(CFLAGS) + str(version) + ca.__version__).encode()).hexdigest()[:24]
+def _library(make_source, key_text: str, cc: str) -> str:
+    """The cached shared library (compiled now if it is not there yet).
+
+    The key is what determines the source (the serialized right-hand side, this module's
+    driver, CasADi's version) and how it is compiled, so that a cache hit generates no code.
+    """
+    key = hashlib.sha256((key_text + DRIVER + " ".join(CFLAGS) + cc + ca.__version__).encode()).hexdigest()[:24]
     lib = os.path.join(cache_dir(), f"dop853_{key}.so")
     if os.path.exists(lib):
         return lib
+    _compile(make_source(), cc, lib)
+    return lib
+
+
+def _compile(source: str, cc: str, lib: str) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         src = os.path.join(tmp, "dop853.c")
         with open(src, "w") as fh:
             fh.write(source)
-        out = os.path.join(cache_dir(), f".tmp-{os.getpid()}-{key}.so")
+        out = os.path.join(os.path.dirname(lib), f".tmp-{os.getpid()}-{os.path.basename(lib)}")
         proc = subprocess.run([cc] + CFLAGS + ["-o", out, src, "-lm"], capture_output=True, text=True,
                               timeout=300)
         if proc.returncode != 0:
             raise RuntimeError(f"C compiler failed: {proc.stderr.strip()[:300]}")
         os.replace(out, lib)            # atomic: a concurrent process finds a whole library or none
-    return lib
 
 
 class CompiledDop853:
@@ -226,8 +233,10 @@ def compiled_stepper(rhs: ca.Function, n: int, dense_always: bool = False) -> Co
     if cc is None:
         return None
     try:
-        prefix = "pc" + hashlib.sha256(rhs.serialize().encode()).hexdigest()[:12]
-        return CompiledDop853(_build(_source(rhs, n, prefix, dense_always), cc), prefix, n)
+        serial = rhs.serialize()
+        prefix = "pc" + hashlib.sha256(serial.encode()).hexdigest()[:12] + ("d" if dense_always else "")
+        lib = _library(lambda: _source(rhs, n, prefix, dense_always), f"{serial}|{n}|{dense_always}", cc)
+        return CompiledDop853(lib, prefix, n)
     except Exception as exc:         # no code generation, no compiler, no cache: stay in Python
         if not _WARNED:
             _WARNED.append(exc)

@@ -181,4 +181,6 @@ class HamiltonianSystem:
         if n_u == 0:
             return np.full(m, np.inf)
         H = np.asarray(self.H_uu.map(m)(Y, T)).reshape(n_u, m, n_u, order="F")
-        return np.array([np.linalg.eigvalsh(H[:, k, :]).min() for k in range(m)])
+        if n_u == 1:
+            return H[0, :, 0].copy()
+        return np.linalg.eigvalsh(np.transpose(H, (1, 0, 2))).min(axis=1)

@@ -39,10 +39,31 @@ def _active_rows(nlp: PeriodicCollocationNLP, z, lam_g, lam_x):
     return eq_g, fixed
 
 
-def _sparse(dm) -> "np.ndarray":
-    """A CasADi DM as a scipy sparse matrix (its dense conversion costs seconds at 4000^2)."""
+DENSE_LIMIT = 2000      # below this many variables a dense copy is cheaper than scipy.sparse
+
+
+def _sparse(dm):
+    """A CasADi DM as a scipy sparse matrix for a large problem (its dense conversion costs
+    seconds at 4000^2), as a dense array for a small one (no scipy.sparse import)."""
+    if dm.size1() * dm.size2() <= DENSE_LIMIT**2:
+        # From the nonzeros and their triplets: DM.full() goes through a Python list of all
+        # n^2 entries (36 ms at 560^2).
+        out = np.zeros((dm.size1(), dm.size2()))
+        rows, cols = dm.sparsity().get_triplet()
+        out[np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)] = np.asarray(dm.nonzeros())
+        return _Dense(out)
     import scipy.sparse as sp
-    return sp.csc_matrix(dm.sparse()) if hasattr(dm, "sparse") else sp.csc_matrix(np.asarray(dm))
+    return sp.csc_matrix(dm.sparse())
+
+
+class _Dense(np.ndarray):
+    """A dense array with the one sparse-matrix method the code below uses."""
+
+    def __new__(cls, a):
+        return np.asarray(a).view(cls)
+
+    def toarray(self):
+        return np.asarray(self)
 
 
 def null_space(A: np.ndarray) -> np.ndarray:
