@@ -1,7 +1,11 @@
-"""Time `verify` on the flat-Earth solution (whole process and in-process parts).
+"""Time `verify` on the flat-Earth solution: the whole process, with each integrator path.
 
 Usage: python benchmarks/bench_verify.py [--repeat N]
-Runs optimize once to get the solution, then times verify.
+Runs optimize once to get the solution, then times the verify command (median of N runs,
+each a fresh process, imports included) with DOP853 compiled to C (the default; its library
+is compiled once, before the timing), with one CasADi call per step
+(PERIODIC_CRUISE_COMPILE=0) and with SciPy's solve_ivp (PERIODIC_CRUISE_DOP853=scipy, the
+path before issue 11); then the parts, in process, and the imports alone.
 """
 from __future__ import annotations
 
@@ -17,11 +21,23 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+VARIANTS = [("DOP853 compiled to C (default)", {}),
+            ("DOP853, a CasADi call per step", {"PERIODIC_CRUISE_COMPILE": "0"}),
+            ("SciPy solve_ivp DOP853 (before)", {"PERIODIC_CRUISE_DOP853": "scipy", "PERIODIC_CRUISE_COMPILE": "0"})]
+
+
+def _times(cmd, env, repeat):
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls), min(walls)
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--repeat", type=int, default=9)
     args = ap.parse_args()
     opt = [shutil.which("optimize")] if shutil.which("optimize") else [sys.executable, "-m", "transcription.cli"]
     ver = [shutil.which("verify")] if shutil.which("verify") else [sys.executable, "-m", "verify.cli"]
@@ -29,11 +45,12 @@ def main():
         subprocess.run(opt + [os.path.join(ROOT, "configs", "flat_earth.yaml"), "--no-plots", "--quiet",
                               "--out", tmp], check=True, stdout=subprocess.DEVNULL)
         path = os.path.join(tmp, "solution.npz")
-        walls = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            subprocess.run(ver + [path], check=True, stdout=subprocess.DEVNULL)
-            walls.append(time.perf_counter() - t0)
+        subprocess.run(ver + [path], check=True, stdout=subprocess.DEVNULL)      # compiles, once
+        for name, extra in VARIANTS:
+            med, low = _times(ver + [path], dict(os.environ, **extra), args.repeat)
+            print(f"verify whole process, {name:<32} {med:.3f} s (median of {args.repeat}, min {low:.3f})")
+        imports = _times([sys.executable, "-c", "import verify.api"], dict(os.environ), args.repeat)[0]
+        bare = _times([sys.executable, "-c", "import numpy, casadi, scipy.linalg"], dict(os.environ), args.repeat)[0]
         sys.path.insert(0, ROOT)
         from transcription.analysis import problem_of
         from transcription.solution import load_solution
@@ -48,10 +65,10 @@ def main():
         t2 = time.perf_counter()
         verify_orbit(hs, shot)
         t3 = time.perf_counter()
-    print(f"verify whole process  {statistics.median(walls):.3f} s (median of {args.repeat}, min {min(walls):.3f})")
+    print(f"  imports             {imports:.3f} s (numpy, casadi and scipy.linalg alone {bare:.3f} s)")
     print(f"  Hamiltonian system  {t1 - t0:.3f} s")
     print(f"  shooting            {t2 - t1:.3f} s ({shot.iterations} Gauss-Newton iterations, {shot.nfev} RHS calls)")
-    print(f"  sufficiency tests   {t3 - t2:.3f} s")
+    print(f"  sufficiency tests   {t3 - t2:.3f} s (including the direct second variation)")
 
 
 if __name__ == "__main__":
