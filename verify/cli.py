@@ -130,7 +130,7 @@ def _main(argv) -> int:
                         help="verify as a free-period orbit (H = J) or at its stored period; "
                              "auto: fixed when the run that wrote it held the period")
     args = parser.parse_args(argv)
-    out = args.json or os.path.join(os.path.dirname(os.path.abspath(args.solution)), "verification.json")
+    out = args.json or os.path.join(os.path.dirname(args.solution), "verification.json")   # as the user named it
     try:
         sol = load_solution(args.solution)
         check_output_file(out)
