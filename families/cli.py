@@ -11,9 +11,7 @@ import os
 import sys
 
 from transcription import interrupt
-from transcription.cliutil import OneLineParser
-from transcription.output import (OutputError, check_output_dir, default_output_dir,
-                                  describe_write_failure)
+from transcription.cliutil import config_parser, run_config_command, run_interruptible
 
 CHECKPOINT_EVERY = 10      # members between two stores of the family so far
 
@@ -29,38 +27,15 @@ def _keep_partial(exc, cfg, out, write_family) -> str:
 
 
 def main(argv=None) -> int:
-    try:
-        with interrupt.recording():
-            return _main(argv)
-    except KeyboardInterrupt:
-        print("family: interrupted before the run started; nothing written", file=sys.stderr)
-        return 130
+    return run_interruptible("family", _main, argv)
 
 
 def _main(argv) -> int:
-    parser = OneLineParser(prog="family", description=__doc__.splitlines()[0])
-    parser.add_argument("config", help="YAML family configuration")
-    parser.add_argument("--out", help="output directory (default runs/<config file name>)")
-    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser = config_parser("family", __doc__, "family")
     parser.add_argument("--quiet", action="store_true", help="no line per member")
     args = parser.parse_args(argv)
-    from transcription.checks import ConfigError
     from .config import load_family_config
-    try:
-        cfg = load_family_config(args.config)
-        out = args.out or default_output_dir(args.config)
-        check_output_dir(out)
-    except ConfigError as exc:
-        print(f"family: error: {exc}", file=sys.stderr)
-        return 2
-    except OutputError as exc:
-        print(f"family: error: --out {exc}", file=sys.stderr)
-        return 2
-    try:
-        return _run(cfg, out, args)
-    except OSError as exc:
-        print(f"family: error: {describe_write_failure(exc)}", file=sys.stderr)
-        return 2
+    return run_config_command("family", load_family_config, args, _run)
 
 
 def _run(cfg, out: str, args) -> int:

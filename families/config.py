@@ -4,8 +4,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from transcription.checks import (ConfigError, check_bool, check_mapping, check_number, check_pair,
-                                  check_path, check_string, read_yaml)
+from transcription.checks import (ConfigError, check_bool, check_document, check_mapping, check_number,
+                                  check_pair, check_path, check_run_name, check_string, read_yaml)
 from .continuation import ContinuationSettings
 
 # decreasing/increasing refer to the family label; the _mach names are the cruise's.
@@ -79,13 +79,9 @@ def _settings(src, data) -> tuple:
 def load_family_config(path: str) -> FamilyConfig:
     src = path
     text, data = read_yaml(path)
-    if not isinstance(data, dict):
-        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
-    check_mapping(src, "", data, TOP_KEYS)
+    check_document(src, data, TOP_KEYS)
     integrator = check_string(src, "integrator", data.get("integrator", "dop853"), ("dop853", "cvodes"))
-    name = data.get("name", os.path.splitext(os.path.basename(path))[0])
-    if not isinstance(name, str) or not name or "/" in name:
-        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    name = check_run_name(src, data, path)
     start = _start(src, data, os.path.dirname(os.path.abspath(path)))
     directions, st = _settings(src, data)
     tests = check_string(src, "tests", data.get("tests", "eigenvalues"), ("eigenvalues", "full"))

@@ -6,20 +6,10 @@ from __future__ import annotations
 import json
 import os
 
-from problems.cruise_figures import pyplot, save_figure
+from problems.cruise_figures import finish_axes as finish
+from problems.cruise_figures import pyplot
 
 CROSSING_MARKERS = "osD^v<>p"
-
-
-def finish(plt, fig, ax, xlabel, ylabel, title, path) -> str:
-    """Label, grid, legend and an atomic save; returns the path."""
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return save_figure(plt, fig, path)
 
 
 def read_family(family_npz: str, summary_json: str) -> tuple:

@@ -76,13 +76,8 @@ def orbit_figures(vehicle: CruiseModel, view: OrbitView, out_dir: str, title: st
                     label=f"T = T{lv}" if first else None)
         if yk == "C_L":
             ax.axhline(C_L_ss, color="0.5", ls="--", lw=0.8, label="steady cruise $C_L$")
-        ax.set_xlabel(xl)
-        ax.set_ylabel(yl)
-        ax.set_title(f"{ttl}{' - ' + title if title else ''}", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        paths.append(save_figure(plt, fig, os.path.join(out_dir, fname)))
+        paths.append(finish_axes(plt, fig, ax, xl, yl, f"{ttl}{' - ' + title if title else ''}",
+                                 os.path.join(out_dir, fname)))
     return paths
 
 
@@ -90,7 +85,8 @@ MACH_LABEL = "Mach number at peak altitude (γ = 0)"
 MARKERS = "osD^v<>p"
 
 
-def _finish(plt, fig, ax, xlabel, ylabel, title, path) -> str:
+def finish_axes(plt, fig, ax, xlabel, ylabel, title, path) -> str:
+    """Label, grid, legend and an atomic save; returns the path."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
@@ -115,7 +111,7 @@ def _fig1(plt, vehicle, d, cross, out_dir) -> str:
         ax.plot([c["label"]], [c["J"]], MARKERS[i % len(MARKERS)], color="k", ms=6,
                 label=f"H = J at M = {c['label']:.2f}: {c['verdict']}")
     name = "fig1_family.png" if flat else "fig7_family.png"
-    return _finish(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)", title, os.path.join(out_dir, name))
+    return finish_axes(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)", title, os.path.join(out_dir, name))
 
 
 def _fig2(plt, d, cross, out_dir) -> str:
@@ -129,7 +125,7 @@ def _fig2(plt, d, cross, out_dir) -> str:
     ax.plot(M[sel], J[sel], "o-", ms=3, color="tab:blue", label="J")
     ax.plot(M[sel], H[sel], "s--", ms=3, color="tab:red", label="H")
     ax.plot([c["label"]], [c["J"]], "ko", ms=7, label=f"H = J at M = {c['label']:.3f}")
-    return _finish(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)",
+    return finish_axes(plt, fig, ax, MACH_LABEL, "J, H (lb/ft)",
                    "Fig. 2  Periodic family, flat Earth: the H = J crossing",
                    os.path.join(out_dir, "fig2_crossing.png"))
 
@@ -145,7 +141,7 @@ def _fig8(plt, vehicle, d, cross, out_dir) -> str:
         # Crossings sit close together: a marker each, the numbers in the legend.
         ax.plot([c["min_specific_energy_bar"] * F], [c["J"]], MARKERS[i % len(MARKERS)], color="k",
                 ms=6, label=f"H = J at M = {c['label']:.2f}: {c['saving_percent']:.2f} % below steady")
-    return _finish(plt, fig, ax, "minimum specific energy on the orbit (ft)", "J (lb/ft)",
+    return finish_axes(plt, fig, ax, "minimum specific energy on the orbit (ft)", "J (lb/ft)",
                    "Fig. 8  Periodic vs steady-state, spherical Earth",
                    os.path.join(out_dir, "fig8_periodic_vs_steady.png"))
 

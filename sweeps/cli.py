@@ -13,31 +13,21 @@ import os
 import sys
 import time
 
-from transcription import interrupt
-from transcription.cliutil import OneLineParser
-from transcription.output import (OutputError, check_output_dir, default_output_dir,
-                                  describe_write_failure, json_bytes, write_atomic)
+from transcription.cliutil import config_parser, run_config_command, run_interruptible
+from transcription.output import json_bytes, write_atomic
 
 
 def main(argv=None) -> int:
     from .engine import environment_for_workers
     environment_for_workers()          # before numpy is imported here or in a worker
-    try:
-        with interrupt.recording():
-            return _main(argv)
-    except KeyboardInterrupt:
-        print("sweep: interrupted before the sweep started; nothing written", file=sys.stderr)
-        return 130
+    return run_interruptible("sweep", _main, argv, what="sweep")
 
 
 def _parser():
-    parser = OneLineParser(prog="sweep", description=__doc__.splitlines()[0])
-    parser.add_argument("config", help="YAML sweep configuration")
-    parser.add_argument("--out", help="output directory (default runs/<config file name>)")
+    parser = config_parser("sweep", __doc__, "sweep")
     parser.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:8786)")
     parser.add_argument("--workers", type=int, help="LocalCluster workers (default: the cores); "
                                                     "1 runs in this process")
-    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     return parser
 
 
@@ -47,23 +37,8 @@ def _main(argv) -> int:
         print(f"sweep: error: --workers: expected a positive integer, got {args.workers} "
               "(see sweep --help)", file=sys.stderr)
         return 2
-    from transcription.checks import ConfigError
     from .config import load_sweep_config
-    try:
-        cfg = load_sweep_config(args.config)
-        out = args.out or default_output_dir(args.config)
-        check_output_dir(out)
-    except ConfigError as exc:
-        print(f"sweep: error: {exc}", file=sys.stderr)
-        return 2
-    except OutputError as exc:
-        print(f"sweep: error: --out {exc}", file=sys.stderr)
-        return 2
-    try:
-        return _run(cfg, out, args)
-    except OSError as exc:
-        print(f"sweep: error: {describe_write_failure(exc)}", file=sys.stderr)
-        return 2
+    return run_config_command("sweep", load_sweep_config, args, _run)
 
 
 def base_solution(cfg, out: str, log) -> bytes | None:

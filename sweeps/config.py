@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from transcription.checks import ConfigError, check_bool, check_mapping, read_yaml
+from transcription.checks import (ConfigError, check_bool, check_document, check_mapping, check_run_name,
+                                  read_yaml)
 
 BOUND_SIDES = ("lower", "upper", "both")
 TOP_KEYS = {"name", "base", "grid", "points", "verify", "output"}
@@ -133,12 +134,8 @@ def load_sweep_config(path: str) -> SweepConfig:
     from transcription.config import parse_config
     src = path
     text, data = read_yaml(path)
-    if not isinstance(data, dict):
-        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
-    check_mapping(src, "", data, TOP_KEYS)
-    name = data.get("name", os.path.splitext(os.path.basename(path))[0])
-    if not isinstance(name, str) or not name or "/" in name:
-        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    check_document(src, data, TOP_KEYS)
+    name = check_run_name(src, data, path)
     if not isinstance(data.get("base"), str) or not data["base"]:
         raise ConfigError(src, "base", "the path of a run config (relative to this file)", data.get("base"))
     base_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), data["base"]))

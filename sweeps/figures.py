@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from problems.cruise_figures import pyplot, save_figure
+from problems.cruise_figures import finish_axes, pyplot, save_figure
 
 VERDICT_STYLE = {"locally_minimizing": ("o", "tab:green"), "not_minimizing": ("x", "tab:red"),
                  "inconclusive": ("s", "tab:orange"), "": ("^", "0.4")}
@@ -62,13 +62,8 @@ def _line(rows, name, quantity, out_dir) -> str:
     fig, ax = plt.subplots(figsize=(6.6, 4.6))
     ax.plot(x[order], y[order], "-", color="tab:blue", lw=1)
     _markers(ax, x, np.where(np.isfinite(y), y, np.nanmin(y) if np.any(np.isfinite(y)) else 0), rows)
-    ax.set_xlabel(name)
-    ax.set_ylabel(quantity)
-    ax.set_title(f"{quantity} and the verdict over {name}", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return save_figure(plt, fig, os.path.join(out_dir, f"sweep_{quantity}.png"))
+    return finish_axes(plt, fig, ax, name, quantity, f"{quantity} and the verdict over {name}",
+                       os.path.join(out_dir, f"sweep_{quantity}.png"))
 
 
 def _contour(rows, names, quantity, out_dir) -> str:

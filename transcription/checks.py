@@ -57,6 +57,21 @@ def check_mapping(src, key, value, allowed):
     return value
 
 
+def check_document(src, data, top_keys) -> dict:
+    """A YAML document that is a mapping of known top-level settings."""
+    if not isinstance(data, dict):
+        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
+    return check_mapping(src, "", data, top_keys)
+
+
+def check_run_name(src, data: dict, path: str) -> str:
+    """The run's name (default: the config file's stem); it names folders, so no '/'."""
+    name = data.get("name", os.path.splitext(os.path.basename(path))[0])
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    return name
+
+
 def check_number(src, key, value, *, positive=False, nonneg=False, integer=False):
     if integer:
         ok = isinstance(value, int) and not isinstance(value, bool)

@@ -11,10 +11,9 @@ import os
 import sys
 
 from . import interrupt
-from .cliutil import OneLineParser
+from .cliutil import config_parser, run_config_command, run_interruptible
 from .config import ConfigError, load_config
-from .output import (OutputError, check_output_dir, default_output_dir, describe_write_failure,
-                     write_json)
+from .output import write_json
 from .solution import save_solution
 
 
@@ -66,41 +65,24 @@ def format_summary(s: dict) -> str:
 
 
 def main(argv=None) -> int:
-    try:
-        with interrupt.recording():
-            return _main(argv)
-    except KeyboardInterrupt:
-        print("optimize: interrupted before the run started; nothing written", file=sys.stderr)
-        return 130
+    return run_interruptible("optimize", _main, argv)
 
 
 def _main(argv) -> int:
-    parser = OneLineParser(prog="optimize", description=__doc__.splitlines()[0])
-    parser.add_argument("config", help="YAML run configuration")
-    parser.add_argument("--out", help="output directory (default runs/<config file name>)")
-    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser = config_parser("optimize", __doc__, "run")
     parser.add_argument("--quiet", action="store_true", help="no Ipopt log")
     args = parser.parse_args(argv)
-    try:
-        cfg = load_config(args.config)
-        if args.quiet:
-            cfg.solver["print_level"] = 0
-        out = args.out or default_output_dir(args.config)
-        check_output_dir(out)
-    except ConfigError as exc:
-        print(f"optimize: error: {exc}", file=sys.stderr)
-        return 2
-    except OutputError as exc:
-        print(f"optimize: error: --out {exc}", file=sys.stderr)
-        return 2
+    return run_config_command("optimize", load_config, args, _run_args)
+
+
+def _run_args(cfg, out: str, args) -> int:
+    if args.quiet:
+        cfg.solver["print_level"] = 0
     try:
         return _run(cfg, out, plots=cfg.plots and not args.no_plots)
     except KeyboardInterrupt:
         print(f"optimize: interrupted; nothing new written to {out}", file=sys.stderr)
         return 130
-    except OSError as exc:
-        print(f"optimize: error: {describe_write_failure(exc)}", file=sys.stderr)
-        return 2
 
 
 def _run(cfg, out: str, plots: bool) -> int:

@@ -11,3 +11,57 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message):
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
+
+
+def run_interruptible(prog: str, main, argv, what: str = "run") -> int:
+    """main(argv) with Ctrl-C recorded (interrupt.py); one that arrives before main has
+    installed its own handling is exit 130 and a line, not a traceback."""
+    from . import interrupt
+    try:
+        with interrupt.recording():
+            return main(argv)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted before the {what} started; nothing written", file=sys.stderr)
+        return 130
+
+
+def config_parser(prog: str, doc: str, what: str) -> OneLineParser:
+    """The parser every config-driven command starts from: CONFIG, --out, --no-plots."""
+    parser = OneLineParser(prog=prog, description=doc.splitlines()[0])
+    parser.add_argument("config", help=f"YAML {what} configuration")
+    parser.add_argument("--out", help="output directory (default runs/<config file name>)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    return parser
+
+
+def load_and_check_output(prog: str, load, args):
+    """(config, output directory), or the exit code 2 after a one-line message: the config is
+    read and the output location checked before any work."""
+    from .checks import ConfigError
+    from .output import OutputError, check_output_dir, default_output_dir
+    try:
+        cfg = load(args.config)
+        out = args.out or default_output_dir(args.config)
+        check_output_dir(out)
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except OutputError as exc:
+        print(f"{prog}: error: --out {exc}", file=sys.stderr)
+        return 2
+    return cfg, out
+
+
+def run_config_command(prog: str, load, args, run) -> int:
+    """Load and check (exit 2 on bad input), then run(cfg, out, args); a write that fails
+    later is one line and exit 2 too."""
+    from .output import describe_write_failure
+    loaded = load_and_check_output(prog, load, args)
+    if isinstance(loaded, int):
+        return loaded
+    cfg, out = loaded
+    try:
+        return run(cfg, out, args)
+    except OSError as exc:
+        print(f"{prog}: error: {describe_write_failure(exc)}", file=sys.stderr)
+        return 2

@@ -12,8 +12,8 @@ from typing import Any
 
 from problems import ProblemError, ProblemSpec, build_problem
 from problems.loader import BUILTINS, default_parameters, load_module
-from .checks import (ConfigError, check_bool, check_mapping, check_number, check_pair, check_path,
-                     check_string, read_yaml)
+from .checks import (ConfigError, check_bool, check_document, check_mapping, check_number, check_pair,
+                     check_path, check_run_name, check_string, read_yaml)
 from .refine import RefinementSettings
 
 TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output", "structure"}
@@ -291,12 +291,8 @@ def _solver(src, data) -> dict:
 def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> RunConfig:
     """Check a decoded YAML document and build a RunConfig."""
     src = source
-    if not isinstance(data, dict):
-        raise ConfigError(src, "<top>", "a mapping of settings", type(data).__name__)
-    check_mapping(src, "", data, TOP_KEYS)
-    name = data.get("name", os.path.splitext(os.path.basename(source))[0])
-    if not isinstance(name, str) or not name or "/" in name:
-        raise ConfigError(src, "name", "a non-empty string without '/'", name)
+    check_document(src, data, TOP_KEYS)
+    name = check_run_name(src, data, source)
     problem = build_from_config(src, data, base_dir)
     segs, deg, refinement = _mesh(src, data)
     auto = data.get("phases") == "auto" and problem.switched

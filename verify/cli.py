@@ -13,7 +13,7 @@ import os
 import sys
 
 from transcription import interrupt
-from transcription.cliutil import OneLineParser
+from transcription.cliutil import OneLineParser, run_interruptible
 from transcription.output import OutputError, check_output_file, describe_write_failure, write_json
 from transcription.solution import SolutionFileError, load_solution
 
@@ -111,12 +111,7 @@ def format_table(rep: dict) -> str:
 
 
 def main(argv=None) -> int:
-    try:
-        with interrupt.recording():
-            return _main(argv)
-    except KeyboardInterrupt:
-        print("verify: interrupted before the run started; nothing written", file=sys.stderr)
-        return 130
+    return run_interruptible("verify", _main, argv)
 
 
 def _main(argv) -> int:
