@@ -50,7 +50,9 @@ def main():
             med, low = _times(ver + [path], dict(os.environ, **extra), args.repeat)
             print(f"verify whole process, {name:<32} {med:.3f} s (median of {args.repeat}, min {low:.3f})")
         imports = _times([sys.executable, "-c", "import verify.api"], dict(os.environ), args.repeat)[0]
-        bare = _times([sys.executable, "-c", "import numpy, casadi, scipy.linalg"], dict(os.environ), args.repeat)[0]
+        bare = _times([sys.executable, "-c", "import numpy, casadi"], dict(os.environ), args.repeat)[0]
+        with_scipy = _times([sys.executable, "-c", "import numpy, casadi, scipy.linalg"], dict(os.environ),
+                            args.repeat)[0]
         sys.path.insert(0, ROOT)
         from transcription.analysis import problem_of
         from transcription.solution import load_solution
@@ -65,7 +67,8 @@ def main():
         t2 = time.perf_counter()
         verify_orbit(hs, shot)
         t3 = time.perf_counter()
-    print(f"  imports             {imports:.3f} s (numpy, casadi and scipy.linalg alone {bare:.3f} s)")
+    print(f"  imports             {imports:.3f} s (numpy and casadi alone {bare:.3f} s; with scipy.linalg, "
+          f"which verify no longer loads, {with_scipy:.3f} s)")
     print(f"  Hamiltonian system  {t1 - t0:.3f} s")
     print(f"  shooting            {t2 - t1:.3f} s ({shot.iterations} Gauss-Newton iterations, {shot.nfev} RHS calls)")
     print(f"  sufficiency tests   {t3 - t2:.3f} s (including the direct second variation)")

@@ -108,3 +108,23 @@ def test_without_compilation_the_python_stepper_gives_the_same_orbit(monkeypatch
     assert arc.nfev == ref.nfev
     assert np.max(np.abs(arc.y - ref.y) / (1 + np.abs(ref.y))) < 6e-14
     assert np.max(np.abs(arc.Phi - ref.Phi) / (1 + np.abs(ref.Phi))) < 6e-14
+
+
+def test_optimize_and_verify_of_the_flat_case_load_neither_scipy_nor_matplotlib(flat_run, tmp_path):
+    """The start-up budget: scipy.linalg alone costs 0.14 s of imports (it loads numpy.f2py
+    through scipy's array-API layer), matplotlib more; a run without figures needs neither."""
+    import subprocess
+    import sys
+    probe = ("import sys, runpy\n"
+             "sys.argv = sys.argv[1:]\n"
+             "try:\n    runpy.run_module(sys.argv[0], run_name='__main__')\n"
+             "except SystemExit:\n    pass\n"
+             "print(sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'matplotlib'}))")
+    sol = str(tmp_path / "solution.npz")
+    import shutil
+    shutil.copy(flat_run[1], sol)
+    from tests.conftest import FLAT_CONFIG
+    for cmd in (["transcription.cli", FLAT_CONFIG, "--no-plots", "--quiet", "--out", str(tmp_path / "o")],
+                ["verify.cli", sol]):
+        out = subprocess.run([sys.executable, "-c", probe, *cmd], capture_output=True, text=True, check=True)
+        assert out.stdout.strip().splitlines()[-1] == "[]", (cmd[0], out.stdout[-300:], out.stderr[-300:])

@@ -346,3 +346,23 @@ def test_unstable_subsonic_orbit_is_closed_by_multiple_shooting(tmp_path, capsys
     assert rep["symplectic_defect_relative"] < 1e-10
     assert rep["conditions"]["first_order"]["switching_law_holds"] is False
     assert rep["verdict"] == "not_minimizing"
+
+
+@pytest.mark.parametrize("gap", [0.5, 1e-9])
+def test_invariant_subspace_is_invariant_with_separated_and_clustered_eigenvalues(gap):
+    """Eigenvectors where they determine the span; the ordered Schur form where two chosen
+    eigenvalues nearly coincide (gap 1e-9: single eigenvectors are then ill-determined)."""
+    from verify.riccati import invariant_subspace
+    rng = np.random.default_rng(3)
+    J = np.diag([2.0, 2.0 + gap, 0.5, -3.0, 0.1, 0.7])
+    J[0, 1] = 1.0                                      # nearly a Jordan block when gap -> 0
+    S = rng.standard_normal((6, 6))
+    Phi = S @ J @ np.linalg.inv(S)
+    chosen = np.linalg.eigvals(Phi)
+    chosen = chosen[np.argsort(np.abs(chosen - 2.0))][:2]
+    Q = invariant_subspace(Phi, chosen)
+    assert Q.shape == (6, 2)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(2), atol=1e-14)
+    # invariance: Phi Q stays in span(Q), to round-off of |Phi| ~ cond(S)
+    residual = np.linalg.norm(Phi @ Q - Q @ (Q.T @ Phi @ Q)) / np.linalg.norm(Phi)
+    assert residual < 1e-12

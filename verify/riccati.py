@@ -10,8 +10,9 @@ P is periodic iff the graph span[I; P0] is invariant under the monodromy,
 which is Eq. (16).  So every candidate P0 comes from an n-dimensional
 invariant subspace: for an orbit, the flow vector ydot(0) (the unity
 eigenvector) plus one eigenvalue from each reciprocal pair, or a conjugate
-pair of a complex quadruple.  The subspace is computed with an ordered real
-Schur decomposition, which stays accurate when eigenvalues are close.
+pair of a complex quadruple.  The subspace is spanned by the eigenvectors where they
+are well conditioned, and otherwise computed with an ordered real Schur decomposition,
+which stays accurate when eigenvalues are close.
 """
 from __future__ import annotations
 
@@ -19,11 +20,13 @@ import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 # P(0) counts as symmetric below this relative defect (observed: ~1e-12 for the
 # Lagrangian subspaces, ~0.1 for the others).
 SYMMETRY_TOL = 1e-6
+# Eigenvectors span the subspace well while their QR's diagonal stays above this fraction of
+# its largest entry (a basis condition number below ~1e6: a subspace error of ~1e-10 at most).
+EIGENVECTOR_COND_LIMIT = 1e-6
 
 
 @dataclass
@@ -83,13 +86,37 @@ class RiccatiCandidate:
 
 
 def invariant_subspace(Phi: np.ndarray, chosen, tol: float = 1e-7) -> np.ndarray:
-    """Orthonormal basis of the invariant subspace of `chosen` eigenvalues (real Schur)."""
+    """Orthonormal basis of the invariant subspace of `chosen` eigenvalues.
+
+    From the eigenvectors (real ones, and the real and imaginary parts of a complex
+    pair's), orthonormalized, when they are well conditioned; otherwise (chosen
+    eigenvalues close to each other, where single eigenvectors are ill-determined but
+    their span is not) from an ordered real Schur form.
+    """
     chosen = np.asarray(chosen, dtype=complex)
-    scale = max(1.0, np.max(np.abs(np.linalg.eigvals(Phi))))
+    w, V = np.linalg.eig(Phi)
+    scale = max(1.0, float(np.max(np.abs(w))))
+    picked = [i for i in range(w.size) if np.min(np.abs(chosen - w[i])) < tol * scale]
+    if len(picked) == chosen.size:
+        cols = []
+        for i in picked:
+            if abs(w[i].imag) <= tol * scale:
+                cols.append(V[:, i].real)
+            elif w[i].imag > 0:
+                cols += [V[:, i].real, V[:, i].imag]
+        if len(cols) == chosen.size:
+            Q, R = np.linalg.qr(np.column_stack(cols))
+            d = np.abs(np.diag(R))
+            if d.min() > EIGENVECTOR_COND_LIMIT * d.max():
+                return Q
+    return _schur_subspace(Phi, chosen, tol * scale)
+
+
+def _schur_subspace(Phi: np.ndarray, chosen: np.ndarray, tol: float) -> np.ndarray:
+    import scipy.linalg as sla       # 0.2 s of imports, paid only where it is needed
 
     def select(re, im):
-        z = re + 1j * im
-        return bool(np.min(np.abs(chosen - z)) < tol * scale)
+        return bool(np.min(np.abs(chosen - (re + 1j * im))) < tol)
 
     T, Z, sdim = sla.schur(Phi, output="real", sort=select)
     if sdim != chosen.size:

@@ -72,11 +72,10 @@ def null_space(A: np.ndarray) -> np.ndarray:
     Householder QR of A^T is three times cheaper than an SVD; when its R shows a rank
     deficiency (a tiny diagonal entry), the SVD decides the rank instead.
     """
-    import scipy.linalg as sla
     m, n = A.shape
     if m == 0:
         return np.eye(n)
-    Q, R = sla.qr(A.T, mode="full")
+    Q, R = np.linalg.qr(A.T, mode="complete")
     d = np.abs(np.diag(R))
     if d.size and d.min() > 1e-10 * d.max():
         return Q[:, m:]
