@@ -157,31 +157,42 @@ def _source(rhs: ca.Function, n: int, prefix: str, dense_always: bool = False) -
         "DENSE_ALWAYS", "1" if dense_always else "0")
 
 
-def _library(make_source, key_text: str, cc: str) -> str:
-    """The cached shared library (compiled now if it is not there yet).
+def _library_path(key_text: str, cc: str) -> str:
+    """Where the library for this key lives in the cache.
 
     The key is what determines the source (the serialized right-hand side, this module's
     driver, CasADi's version) and how it is compiled, so that a cache hit generates no code.
     """
     key = hashlib.sha256((key_text + DRIVER + " ".join(CFLAGS) + cc + ca.__version__).encode()).hexdigest()[:24]
-    lib = os.path.join(cache_dir(), f"dop853_{key}.so")
-    if os.path.exists(lib):
-        return lib
-    _compile(make_source(), cc, lib)
-    return lib
+    return os.path.join(cache_dir(), f"dop853_{key}.so")
 
 
-def _compile(source: str, cc: str, lib: str) -> None:
+def _compile_all(jobs: list, cc: str) -> None:
+    """Compile (source, library) pairs at once, one compiler process each (the state and the
+    variational library of a problem compile side by side on two cores)."""
     with tempfile.TemporaryDirectory() as tmp:
-        src = os.path.join(tmp, "dop853.c")
-        with open(src, "w") as fh:
-            fh.write(source)
-        out = os.path.join(os.path.dirname(lib), f".tmp-{os.getpid()}-{os.path.basename(lib)}")
-        proc = subprocess.run([cc] + CFLAGS + ["-o", out, src, "-lm"], capture_output=True, text=True,
-                              timeout=300)
-        if proc.returncode != 0:
-            raise RuntimeError(f"C compiler failed: {proc.stderr.strip()[:300]}")
-        os.replace(out, lib)            # atomic: a concurrent process finds a whole library or none
+        running = []
+        for k, (source, lib) in enumerate(jobs):
+            src = os.path.join(tmp, f"dop853_{k}.c")
+            with open(src, "w") as fh:
+                fh.write(source)
+            out = os.path.join(os.path.dirname(lib), f".tmp-{os.getpid()}-{os.path.basename(lib)}")
+            proc = subprocess.Popen([cc] + CFLAGS + ["-o", out, src, "-lm"], stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.PIPE, text=True)
+            running.append((proc, out, lib))
+        failures = []
+        for proc, out, lib in running:
+            try:
+                _, err = proc.communicate(timeout=300)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                _, err = proc.communicate()
+            if proc.returncode == 0:
+                os.replace(out, lib)    # atomic: a concurrent process finds a whole library or none
+            else:
+                failures.append(err.strip()[:300])
+        if failures:
+            raise RuntimeError(f"C compiler failed: {failures[0]}")
 
 
 class CompiledDop853:
@@ -227,20 +238,33 @@ class CompiledDop853:
                                                 F[:k * 7 * self.n].reshape(k, 7, self.n).copy())
 
 
-def compiled_stepper(rhs: ca.Function, n: int, dense_always: bool = False) -> CompiledDop853 | None:
-    """The compiled integrator of y' = rhs(y, T), or None where it cannot be had."""
+def compiled_steppers(specs) -> list:
+    """The compiled integrators of y' = rhs(y, T) for (rhs, n, dense_always) specs, those
+    missing from the cache compiled concurrently; None for each where none can be had."""
     cc = compiler()
     if cc is None:
-        return None
+        return [None] * len(specs)
     try:
-        serial = rhs.serialize()
-        prefix = "pc" + hashlib.sha256(serial.encode()).hexdigest()[:12] + ("d" if dense_always else "")
-        lib = _library(lambda: _source(rhs, n, prefix, dense_always), f"{serial}|{n}|{dense_always}", cc)
-        return CompiledDop853(lib, prefix, n)
+        plan, jobs = [], []
+        for rhs, n, dense_always in specs:
+            serial = rhs.serialize()
+            prefix = "pc" + hashlib.sha256(serial.encode()).hexdigest()[:12] + ("d" if dense_always else "")
+            lib = _library_path(f"{serial}|{n}|{dense_always}", cc)
+            if not os.path.exists(lib) and lib not in (j[1] for j in jobs):
+                jobs.append((_source(rhs, n, prefix, dense_always), lib))
+            plan.append((lib, prefix, n))
+        if jobs:
+            _compile_all(jobs, cc)
+        return [CompiledDop853(lib, prefix, n) for lib, prefix, n in plan]
     except Exception as exc:         # no code generation, no compiler, no cache: stay in Python
         if not _WARNED:
             _WARNED.append(exc)
             import warnings
             warnings.warn(f"DOP853 not compiled ({type(exc).__name__}: {str(exc)[:200]}); "
                           "the Python-driven stepper is used", RuntimeWarning, stacklevel=2)
-        return None
+        return [None] * len(specs)
+
+
+def compiled_stepper(rhs: ca.Function, n: int, dense_always: bool = False) -> CompiledDop853 | None:
+    """The compiled integrator of y' = rhs(y, T), or None where it cannot be had."""
+    return compiled_steppers([(rhs, n, dense_always)])[0]

@@ -151,13 +151,15 @@ def _stepper(hs: HamiltonianSystem, variational: bool):
     (verify/compiled.py), else one CasADi call per step (verify/dop853.py)."""
     cache = hs.__dict__.setdefault("_dop853", {})
     if variational not in cache:
-        from .compiled import compiled_stepper
+        from .compiled import compiled_steppers
         from .dop853 import Dop853
-        fun = hs.variational_with_cost if variational else hs.rhs_with_cost
-        n = fun.size1_in(0)
-        cache[variational] = (compiled_stepper(fun, n, dense_always=not variational)
-                              if hs.elimination != "newton" else None) \
-            or Dop853(fun, n, kind=ca.MX, dense_always=not variational)
+        # Both at once: every verification and family uses both, and their libraries then
+        # compile side by side (0.8 s instead of 1.5 s on first use of a problem).
+        funs = {True: hs.variational_with_cost, False: hs.rhs_with_cost}
+        specs = [(funs[v], funs[v].size1_in(0), not v) for v in (True, False)]
+        built = compiled_steppers(specs) if hs.elimination != "newton" else [None, None]
+        for v, spec, stepper in zip((True, False), specs, built):
+            cache.setdefault(v, stepper or Dop853(spec[0], spec[1], kind=ca.MX, dense_always=spec[2]))
     return cache[variational]
 
 
