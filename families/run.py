@@ -275,19 +275,19 @@ def run_family(cfg: FamilyConfig, log=print, checkpoint=None, every: int = 10) -
         state.update(hs=hs, values=np.asarray(orbit.level_values, float), start_solution=sol,
                      levels=list(orbit.levels))
         _trace_branches(cfg, state, orbit, first_step, directions, log, checkpoint, every)
-        members = _assemble(state).members
+        traced = _assemble(state)
+        members = traced.members
         if checkpoint is not None:
-            checkpoint(_assemble(state))
+            checkpoint(traced)
         if cfg.crossings:
             _find_crossings(state, members, orbit.levels, log)
         if cfg.tests == "full":
             _test_members(hs, members, state["values"], orbit.levels)
         state["complete"] = True
         return _assemble(state)
-    except BaseException as exc:
-        if isinstance(exc, (KeyboardInterrupt, RuntimeError, ValueError, ArithmeticError)):
-            run = _assemble(state)
-            exc.partial = run if run.members else None
+    except (KeyboardInterrupt, RuntimeError, ValueError, ArithmeticError) as exc:
+        run = _assemble(state)
+        exc.partial = run if run.members else None
         raise
 
 

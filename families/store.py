@@ -9,7 +9,7 @@ import os
 import numpy as np
 
 from problems import identity
-from transcription.output import json_bytes, write_atomic
+from transcription.output import json_bytes, npz_bytes, write_atomic
 from transcription.solution import save_solution
 from verify.store import orbit_to_solution
 from .continuation import Member, member_look, numeric_extras
@@ -111,9 +111,7 @@ def family_csv(run: FamilyResult) -> str:
 def write_family(run: FamilyResult, cfg, out: str) -> dict:
     """Write family.npz, family.csv, crossings/<k>/ and summary.json atomically."""
     os.makedirs(out, exist_ok=True)
-    buf = io.BytesIO()
-    np.savez(buf, **family_arrays(run))
-    write_atomic(os.path.join(out, "family.npz"), buf.getvalue())
+    write_atomic(os.path.join(out, "family.npz"), npz_bytes(family_arrays(run)))
     write_atomic(os.path.join(out, "family.csv"), family_csv(run).encode())
     summary = family_summary(run)
     for c, entry in zip(run.crossings, summary["crossings"]):

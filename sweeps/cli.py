@@ -51,13 +51,13 @@ def base_solution(cfg, out: str, log) -> bytes | None:
     if os.path.isfile(stamp) and os.path.isfile(sol_path) and open(stamp).read() == key:
         return open(sol_path, "rb").read()
     from transcription import optimize
-    from .point import _solution_bytes
+    from transcription.solution import solution_bytes
     res = optimize(cfg.base_path)
     write_atomic(os.path.join(base_dir, "summary.json"), json_bytes(res.summary))
     if res.summary["status"] != "optimal":
         log(f"the base run failed ({res.summary['status']}): every point starts cold")
         return None
-    data = _solution_bytes(res.solution)
+    data = solution_bytes(res.solution)
     write_atomic(sol_path, data)
     write_atomic(stamp, key.encode())
     log(f"base run: J {res.summary['J']:.12g} ({cfg.base_path})")

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from transcription import interrupt
 from .plan import BASE, plan
-from .point import run_point
+from .point import failed_result, run_point
 from .store import load_finished, write_point
 
 
@@ -42,11 +42,12 @@ class SweepRun:
         self.last = result
 
 
-def tasks_of(cfg, base_solution: bytes | None) -> dict:
-    """The static part of every point's task."""
+def tasks_of(run: SweepRun, base_solution: bytes | None) -> dict:
+    """The static part of every planned point's task."""
+    cfg = run.cfg
     common = {"data": cfg.base_data, "base_bounds": cfg.base_bounds, "source": cfg.path,
               "base_dir": cfg.base_dir, "verify": cfg.verify, "base_solution": base_solution}
-    return {p.id: dict(common, id=p.id, values=p.values) for p in plan(cfg.points, cfg.names, cfg.base_values)}
+    return {p.id: dict(common, id=p.id, values=p.values) for p in run.planned}
 
 
 def new_run(cfg, out: str) -> SweepRun:
@@ -60,7 +61,7 @@ def new_run(cfg, out: str) -> SweepRun:
 def run_serial(run: SweepRun, base_solution: bytes | None, progress) -> None:
     """Every unfinished point in plan order (parents first), in this process."""
     run.engine = "in-process (1 worker)"
-    tasks = tasks_of(run.cfg, base_solution)
+    tasks = tasks_of(run, base_solution)
     solutions = {}
     for p in run.planned:
         if p.id in run.results:
@@ -108,7 +109,7 @@ def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll:
     """Submit every unfinished point with its parent's future as a dependency; write each
     result as it arrives; stop (cancelling the rest) on Ctrl-C."""
     from distributed import wait
-    tasks = tasks_of(run.cfg, base_solution)
+    tasks = tasks_of(run, base_solution)
     futures = {}
     for p in run.planned:
         if p.id in run.results:
@@ -143,10 +144,13 @@ def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll:
 
 def _lost(pid: str, tasks: dict, future) -> dict:
     """The result of a point whose task itself failed (e.g. killed on every worker)."""
-    exc = future.exception() if future.status == "error" else "cancelled"
-    return {"id": pid, "values": tasks[pid]["values"], "status": "error", "warm_start": "",
-            "message": f"the task failed on the cluster: {type(exc).__name__}: {exc}",
-            "summary": None, "verification": None, "solution": None, "seconds": float("nan")}
+    if future.status == "error":
+        exc = future.exception()
+        why = f"{type(exc).__name__}: {exc}"
+    else:
+        why = future.status                     # cancelled
+    return dict(failed_result(pid, tasks[pid]["values"], f"the task failed on the cluster: {why}"),
+                warm_start="", seconds=float("nan"))
 
 
 def _watch_workers(run: SweepRun, client, before: set) -> set:

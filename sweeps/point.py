@@ -8,7 +8,6 @@ writes the output folder.
 """
 from __future__ import annotations
 
-import io
 import os
 import tempfile
 import time
@@ -40,12 +39,10 @@ def _solve(data: dict, source: str, base_dir: str, warm: bytes | None, tmp: str)
     return optimize(parse_config(data, source, base_dir))
 
 
-def _solution_bytes(solution) -> bytes:
-    import numpy as np
-    from transcription.solution import solution_arrays
-    buf = io.BytesIO()
-    np.savez(buf, **solution_arrays(solution))
-    return buf.getvalue()
+def failed_result(point_id: str, values: dict, message: str = "") -> dict:
+    """A point's result before (or instead of) its solve: status error, nothing computed."""
+    return {"id": point_id, "values": values, "status": "error", "message": message,
+            "summary": None, "verification": None, "solution": None, "warm_start": "cold"}
 
 
 def run_point(task: dict, parent: dict | None = None) -> dict:
@@ -57,8 +54,7 @@ def run_point(task: dict, parent: dict | None = None) -> dict:
     """
     t0 = time.perf_counter()
     _log_attempt(task["id"])
-    out = {"id": task["id"], "values": task["values"], "status": "error", "message": "",
-           "summary": None, "verification": None, "solution": None, "warm_start": "cold"}
+    out = failed_result(task["id"], task["values"])
     warm = parent.get("solution") if parent else None
     warm_from = parent["id"] if warm is not None else "base"
     warm = warm if warm is not None else task.get("base_solution")
@@ -74,7 +70,8 @@ def run_point(task: dict, parent: dict | None = None) -> dict:
         out.update(status=res.summary["status"], message=res.summary.get("message", ""),
                    summary=res.summary)
         if res.summary["status"] in SOLVED:
-            out["solution"] = _solution_bytes(res.solution)
+            from transcription.solution import solution_bytes
+            out["solution"] = solution_bytes(res.solution)
             if task["verify"]:
                 _verify(out, res.solution)
     except Exception as exc:          # the point fails, the sweep goes on

@@ -51,6 +51,11 @@ def row_values(result: dict) -> dict:
             "warm_start": result.get("warm_start", ""), "seconds": result.get("seconds")}
 
 
+def _row(result: dict) -> dict:
+    """The stored row of a resumed point, else the row of a point computed in this run."""
+    return result.get("row") or row_values(result)
+
+
 def load_finished(out: str, ids: list) -> dict:
     """The points of an earlier run that finished (status.json present and readable)."""
     done = {}
@@ -93,7 +98,7 @@ def sweep_csv(run) -> str:
                                                           "warm_start", "seconds"])
     for p in sorted(run.planned, key=lambda p: p.index):
         res = run.results.get(p.id)
-        row = (res.get("row") or row_values(res)) if res else {"status": "not_run"}
+        row = _row(res) if res else {"status": "not_run"}
         w.writerow([p.id] + [repr(p.values[n]) for n in run.cfg.names]
                    + [_fmt(row.get(k)) for k in RESULT_COLUMNS]
                    + [_fmt(row.get("label")), row.get("verdict", ""), row.get("reason", ""),
@@ -103,14 +108,14 @@ def sweep_csv(run) -> str:
 
 def _label_name(run) -> str:
     for res in run.results.values():
-        row = res.get("row") or row_values(res)
+        row = _row(res)
         if row.get("label_name"):
             return row["label_name"]
     return "label"
 
 
 def sweep_summary(run) -> dict:
-    rows = {pid: (r.get("row") or row_values(r)) for pid, r in run.results.items()}
+    rows = {pid: _row(r) for pid, r in run.results.items()}
     count = lambda key: {v: sum(1 for r in rows.values() if r.get(key) == v)
                          for v in sorted({r.get(key) for r in rows.values()} - {None, ""})}
     solved = [(r["J"], pid) for pid, r in rows.items() if r.get("status") == "optimal" and r.get("J") is not None]

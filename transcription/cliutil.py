@@ -34,11 +34,12 @@ def config_parser(prog: str, doc: str, what: str) -> OneLineParser:
     return parser
 
 
-def load_and_check_output(prog: str, load, args):
-    """(config, output directory), or the exit code 2 after a one-line message: the config is
-    read and the output location checked before any work."""
+def run_config_command(prog: str, load, args, run) -> int:
+    """Read the config and check the output location before any work (a one-line message and
+    exit 2 on bad input), then run(cfg, out, args); a write that fails later is one line and
+    exit 2 too."""
     from .checks import ConfigError
-    from .output import OutputError, check_output_dir, default_output_dir
+    from .output import OutputError, check_output_dir, default_output_dir, describe_write_failure
     try:
         cfg = load(args.config)
         out = args.out or default_output_dir(args.config)
@@ -49,17 +50,6 @@ def load_and_check_output(prog: str, load, args):
     except OutputError as exc:
         print(f"{prog}: error: --out {exc}", file=sys.stderr)
         return 2
-    return cfg, out
-
-
-def run_config_command(prog: str, load, args, run) -> int:
-    """Load and check (exit 2 on bad input), then run(cfg, out, args); a write that fails
-    later is one line and exit 2 too."""
-    from .output import describe_write_failure
-    loaded = load_and_check_output(prog, load, args)
-    if isinstance(loaded, int):
-        return loaded
-    cfg, out = loaded
     try:
         return run(cfg, out, args)
     except OSError as exc:

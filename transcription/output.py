@@ -54,6 +54,16 @@ def write_json(path: str, data) -> None:
     write_atomic(path, json_bytes(data))
 
 
+def npz_bytes(arrays: dict) -> bytes:
+    """The bytes of an .npz of plain arrays (no pickles), to write atomically or to send."""
+    import io
+
+    import numpy as np
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
 def check_output_dir(directory: str) -> str:
     """Make sure `directory` exists (creating it) and a file can be created in it.
 

@@ -9,7 +9,6 @@ parameters and the end values of the states whose end is not their start.
 """
 from __future__ import annotations
 
-import io
 import json
 import os
 import zipfile
@@ -18,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .mesh import OrbitGrid, PhaseMesh
-from .output import write_atomic  # noqa: F401  (re-exported: the one atomic writer)
+from .output import npz_bytes, write_atomic  # noqa: F401  (write_atomic re-exported: the one atomic writer)
 
 FORMAT_NAME = "periodic-cruise-solution"
 FORMAT_VERSION = 3     # 2: the model's identity; 3: any PeriodicProblem (levels, design, X_end)
@@ -143,11 +142,14 @@ def solution_arrays(sol: OrbitSolution) -> dict:
     return arrays
 
 
+def solution_bytes(sol: OrbitSolution) -> bytes:
+    """The solution.npz of a solution, as bytes."""
+    return npz_bytes(solution_arrays(sol))
+
+
 def save_solution(sol: OrbitSolution, path: str) -> None:
     """Store a solution atomically (a failed write leaves any old file intact)."""
-    buf = io.BytesIO()
-    np.savez(buf, **solution_arrays(sol))
-    write_atomic(path, buf.getvalue())
+    write_atomic(path, solution_bytes(sol))
 
 
 def _read_arrays(path: str) -> dict:

@@ -36,7 +36,7 @@ def direct_nodes(sol: OrbitSolution, K: int, problem) -> np.ndarray:
                         for k in range(len(sol.durations))])
     X = sol.grid.interpolate(sol.X, sol.durations, r, end=orbit_end(problem, sol))
     lam = interpolate_collocated(sol.grid, sol.lam, sol.durations, r)
-    return np.vstack([_augment(problem, sol, X, lam, r)]).T
+    return _augment(problem, sol, X, lam, r).T
 
 
 def _augment(problem, sol, X, lam, r):
@@ -133,7 +133,7 @@ def active_intervals(problem, sol: OrbitSolution, name: str, side: str, tol: flo
             "intervals": runs}
 
 
-def verify_direct(problem, sol: OrbitSolution, active: list, fixed: bool) -> Verification:
+def verify_direct(problem, sol: OrbitSolution, active: list) -> Verification:
     """The verification of a solution with active constraints: the indirect conditions do
     not apply; the necessary conditions and the reduced Hessian on the active-constraint
     null space, on the stored mesh and a refined one, are what is left."""
@@ -195,7 +195,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
     problem = problem_of(sol, path or "solution")
     active = sol.stats.get("active_bounds", [])
     if active:
-        ver = verify_direct(problem, sol, active, fixed)
+        ver = verify_direct(problem, sol, active)
     else:
         guess = np.mean(sol.U, axis=1) if problem.n_u else None
         hs = HamiltonianSystem(problem, control_guess=guess)

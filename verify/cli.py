@@ -148,11 +148,11 @@ def _main(argv) -> int:
 
 
 def _run(sol, args, out: str) -> int:
-    from problems import ProblemIdentityError as ModelIdentityError
+    from problems import ProblemIdentityError
     from .api import verify_solution
     try:
         ver = verify_solution(sol, nodes=args.nodes, period=args.period)
-    except ModelIdentityError as exc:
+    except ProblemIdentityError as exc:
         print(f"verify: error: {args.solution}: {exc}", file=sys.stderr)
         return 2
     except (RuntimeError, ValueError, ArithmeticError) as exc:

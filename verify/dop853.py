@@ -41,7 +41,7 @@ _C = _coefficients()
 A, B, C_NODES, E3, E5, D = _C.A, _C.B, _C.C, _C.E3, _C.E5, _C.D
 
 
-def _stages(rhs, y, f0, h, T, kind, n_stages):
+def _stages(rhs, y, f0, h, T, n_stages):
     K = [f0]
     for s in range(1, n_stages):
         dy = h * sum(A[s, j] * K[j] for j in range(s) if A[s, j] != 0.0)
@@ -56,7 +56,7 @@ def step_function(rhs: ca.Function, n: int, dense: bool, kind=ca.SX) -> ca.Funct
     """
     y, f0 = kind.sym("y", n), kind.sym("f0", n)
     h, T = kind.sym("h"), kind.sym("T")
-    K = _stages(rhs, y, f0, h, T, kind, N_STAGES)
+    K = _stages(rhs, y, f0, h, T, N_STAGES)
     y_new = y + h * sum(B[j] * K[j] for j in range(N_STAGES))
     f_new = rhs(y_new, T)
     K.append(f_new)

@@ -1,14 +1,14 @@
-"""Integration of the Hamiltonian flow along bang-bang arcs (SciPy DOP853).
+"""Integration of the Hamiltonian flow along bang-bang arcs (DOP853).
 
 The right-hand sides are CasADi Functions generated from the one symbolic
 model; DOP853 (an explicit 8th-order Runge-Kutta method with error control)
-integrates them at tight tolerances.
+integrates them at tight tolerances, compiled to C where a compiler is at hand
+(compiled.py), else one CasADi call per step (dop853.py).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import os
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -19,9 +19,9 @@ from .hamiltonian import HamiltonianSystem
 DEFAULT_RTOL = 3e-14
 DEFAULT_ATOL = 3e-14
 # DOP853 is the default everywhere.  CVODES (Adams) integrates the variational
-# equation 8x faster, y to 2e-14 and Phi to 1e-12 on the flat optimum's first
-# arc (benchmarks/bench_integrators.py), but over whole families its closure
-# scatters up to 1e-10, so it is opt-in: set hs.integrator = "cvodes".
+# equation with y to 1e-13 and Phi to 1e-12 on the flat optimum's first arc, 18x
+# slower than compiled DOP853 (benchmarks/bench_integrators.py), and over whole
+# families its closure scatters up to 1e-10, so it is opt-in: hs.integrator = "cvodes".
 CVODES_TOL = 1e-14
 
 
@@ -29,7 +29,6 @@ def _cvodes_variational(hs: HamiltonianSystem):
     """A cached CasADi CVODES integrator of the augmented variational system."""
     I = getattr(hs, "_cvodes_variational", None)
     if I is None:
-        import casadi as ca
         N_Y = hs.n_y
         kind = ca.SX if hs.elimination != "newton" else ca.MX
         z = kind.sym("z", 2 * N_Y + N_Y * N_Y + 1)
@@ -202,13 +201,14 @@ class DenseOrbit:
         durations = np.asarray(orbit.durations, float)
         P = durations.size
         starts = np.concatenate([[0.0], np.cumsum(durations)])
-        K = orbit.nodes_per_arc if getattr(orbit, "nodes", None) is not None else 1
+        has_nodes = getattr(orbit, "nodes", None) is not None
+        K = orbit.nodes_per_arc if has_nodes else 1
         self.pieces = []
         y = orbit.y0
         for j in range(P * K):
             k, i = divmod(j, K)
             L = durations[k] / K
-            y_start = orbit.nodes[j] if K > 1 or getattr(orbit, "nodes", None) is not None else y
+            y_start = orbit.nodes[j] if has_nodes else y
             arc = integrate_arc(hs, y_start, orbit.level_values[k], L, dense=True)
             self.pieces.append({"arc": k, "r0": starts[k] + i * L, "length": L, "dense": arc.dense,
                                 "y_start": np.asarray(y_start, float), "y_end": arc.y,
