@@ -33,6 +33,8 @@ class FamilyConfig:
     period_doubling: str | None = None     # a family.npz to branch from
     pd_event: int = 0
     pd_epsilon: float = 0.01
+    problem_file: str | None = None        # --problem: a copy of the start's problem file
+    trust_source: bool = False             # --trust-source: run the start's stored source
 
 
 def _start(src, data, base) -> dict:

@@ -7,20 +7,21 @@ this package with the same two names (and OPTIONS for extra keys, such as
 the cruise problem's `earth`).
 
 A stored result carries its problem's identity: the builtin name and options
-or the file's path and sha256, the parameters, and the fingerprint of the
-symbolic problem.  `rebuild` builds the problem again and refuses one that
-is not the same (a changed file, a changed model).
+or the file's path, its source text and sha256, the parameters, and the
+fingerprint of the symbolic problem.  `rebuild` builds the problem again,
+running only code the user chose (sources.py), and refuses one that is not
+the same (a changed file, a changed model).
 """
 from __future__ import annotations
 
-import hashlib
 import importlib
-import importlib.util
 import math
 import os
 import sys
+import types
 from dataclasses import dataclass, field
 
+from . import sources
 from .periodic import PeriodicProblem
 
 BUILTINS = {"cruise": "problems.cruise"}
@@ -47,21 +48,23 @@ class ProblemSpec:
         Builtin options (e.g. {"earth": "flat"}).
     parameters : dict
         Every parameter value (the defaults with the overrides applied).
+    source : str or None
+        The problem file's text, read once: the code that runs is the code hashed.
     """
 
     builtin: str | None = None
     file: str | None = None
     options: dict = field(default_factory=dict)
     parameters: dict = field(default_factory=dict)
+    source: str | None = field(default=None, repr=False)
+
+    @property
+    def sha256(self) -> str | None:
+        return sources.source_sha256(self.source) if self.source is not None else None
 
     @property
     def label(self) -> str:
         return self.builtin or (os.path.basename(self.file) if self.file else "?")
-
-
-def file_sha256(path: str) -> str:
-    with open(path, "rb") as fh:
-        return hashlib.sha256(fh.read()).hexdigest()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -69,23 +72,43 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+_modules: dict = {}        # (path, sha256) -> module: a source runs once per process
+
+
 def load_module(spec: ProblemSpec):
-    """The module of a builtin or of a problem file; ProblemError if it cannot be imported."""
+    """The module of a builtin or of a problem file; ProblemError if it cannot be imported.
+
+    A file's text comes from spec.source when set (a stored result's, checked by the
+    caller), else from a sweep task (sources.provided), else from the file, which the
+    user named: it is then remembered as trusted."""
     if spec.builtin is not None:
         if spec.builtin not in BUILTINS:
             raise ProblemError(f"unknown builtin problem {spec.builtin!r} (known: {sorted(BUILTINS)})")
         return importlib.import_module(BUILTINS[spec.builtin])
     path = spec.file
-    if not path or not os.path.isfile(path):
-        raise ProblemError(f"{path}: no such problem file")
-    name = "periodic_problem_" + hashlib.sha256(os.path.abspath(path).encode()).hexdigest()[:16]
-    module_spec = importlib.util.spec_from_file_location(name, path)
-    if module_spec is None or module_spec.loader is None:
-        raise ProblemError(f"{path}: not an importable Python file")
-    module = importlib.util.module_from_spec(module_spec)
+    if spec.source is None:
+        spec.source = sources.provided_source(path) if path else None
+    if spec.source is None:
+        if not path or not os.path.isfile(path):
+            raise ProblemError(f"{path}: no such problem file")
+        try:
+            spec.source = sources.read_source(path)
+        except (OSError, ValueError) as exc:
+            raise ProblemError(f"{path}: cannot read the problem file ({_one_line(exc)})") from None
+        sources.remember(spec.sha256, os.path.abspath(path))
+    key = (os.path.abspath(path), spec.sha256)
+    if key not in _modules:
+        _modules[key] = _exec_source(path, spec.source, spec.sha256)
+    return _modules[key]
+
+
+def _exec_source(path: str, source: str, sha256: str):
+    name = "periodic_problem_" + sha256[:16]
+    module = types.ModuleType(name)
+    module.__file__ = os.path.abspath(path)
     sys.modules[name] = module
     try:
-        module_spec.loader.exec_module(module)
+        exec(compile(source, module.__file__, "exec"), module.__dict__)
     except BaseException as exc:     # the user's code: any failure is bad input
         sys.modules.pop(name, None)
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
@@ -134,29 +157,34 @@ def identity(problem: PeriodicProblem) -> dict:
     if spec.builtin is not None:
         out.update(builtin=spec.builtin, options=dict(spec.options))
     else:
-        out.update(file=os.path.abspath(spec.file), sha256=file_sha256(spec.file))
+        if spec.source is None:
+            load_module(spec)
+        out.update(file=os.path.abspath(spec.file), sha256=spec.sha256, source=spec.source)
     return out
 
 
-def rebuild(ident: dict, what: str) -> PeriodicProblem:
+def rebuild(ident: dict, what: str, problem_file: str | None = None,
+            trust_source: bool = False) -> PeriodicProblem:
     """The problem a stored result was computed with, built again and checked.
 
-    Raises ProblemIdentityError when the file is missing or changed, or when the
-    problem built now is not the one that produced the result.
+    A problem file's code runs only if the user chose it (sources.py): `problem_file`
+    (a copy of the file, whose sha256 must match), or the stored source when its sha256
+    was run before on this machine or `trust_source` confirms it.  Raises
+    ProblemIdentityError when none applies, or when the problem built now is not the
+    one that produced the result.
     """
-    if not isinstance(ident, dict) or "fingerprint" not in ident:
+    if not isinstance(ident, dict) or not isinstance(ident.get("fingerprint"), str):
         raise ProblemIdentityError(f"{what}: carries no problem identity")
     if ident.get("builtin") is not None:
-        spec = ProblemSpec(builtin=ident["builtin"], options=dict(ident.get("options", {})),
-                           parameters=dict(ident.get("parameters", {})))
+        if problem_file is not None:
+            raise ProblemIdentityError(f"{what}: its problem is the builtin {ident['builtin']!r}, "
+                                       "not a file: --problem does not apply")
+        spec = ProblemSpec(builtin=str(ident["builtin"]), options=dict(ident.get("options") or {}),
+                           parameters=dict(ident.get("parameters") or {}))
     else:
-        path = ident.get("file")
-        if not path or not os.path.isfile(path):
-            raise ProblemIdentityError(f"{what}: its problem file {path} is missing")
-        if file_sha256(path) != ident.get("sha256"):
-            raise ProblemIdentityError(f"{what}: its problem file {path} has changed since the "
-                                       "result was computed (sha256 differs)")
-        spec = ProblemSpec(file=path, parameters=dict(ident.get("parameters", {})))
+        spec = ProblemSpec(file=str(ident.get("file") or "problem.py"),
+                           parameters=dict(ident.get("parameters") or {}),
+                           source=_chosen_source(ident, what, problem_file, trust_source))
     try:
         problem = build_problem(spec)
     except ProblemError as exc:
@@ -170,3 +198,39 @@ def rebuild(ident: dict, what: str) -> PeriodicProblem:
             f"the one built now from its parameters (fingerprint {problem.fingerprint[:12]}): "
             f"the physics was changed{note}")
     return problem
+
+
+def _chosen_source(ident: dict, what: str, problem_file: str | None, trust_source: bool) -> str:
+    """The text of the problem file a result names, from a source the user chose."""
+    sha, path = ident.get("sha256"), ident.get("file")
+    stored = ident.get("source")
+    if not isinstance(sha, str) or (stored is not None and not isinstance(stored, str)):
+        raise ProblemIdentityError(f"{what}: its problem identity is malformed (file, sha256, source)")
+    if stored is not None and sources.source_sha256(stored) != sha:
+        raise ProblemIdentityError(f"{what}: its stored problem source does not match its sha256")
+    if problem_file is not None:
+        try:
+            text = sources.read_source(problem_file)
+        except (OSError, ValueError) as exc:
+            raise ProblemIdentityError(f"--problem {problem_file}: cannot read it ({_one_line(exc)})") from None
+        if sources.source_sha256(text) != sha:
+            raise ProblemIdentityError(f"--problem {problem_file}: not the problem file {what} was "
+                                       f"computed with (sha256 {sources.source_sha256(text)[:12]}, "
+                                       f"stored {sha[:12]})")
+        sources.remember(sha, os.path.abspath(problem_file))
+        return text
+    if stored is not None and (trust_source or sources.trusted(sha)):
+        sources.remember(sha, str(path))
+        return stored
+    if stored is None and sources.trusted(sha) and path and os.path.isfile(path):
+        # An older result without its source: the file the user ran, if still unchanged.
+        text = sources.read_source(path)
+        if sources.source_sha256(text) == sha:
+            return text
+    if stored is None:
+        raise ProblemIdentityError(f"{what}: its problem file {path} (sha256 {sha[:12]}) is not "
+                                   "stored in it: pass --problem FILE, a copy of that file")
+    raise ProblemIdentityError(
+        f"{what}: its problem is the file {path} (sha256 {sha[:12]}), which has not been run on "
+        f"this machine: a data file never runs code by itself; pass --problem FILE (a copy, "
+        "checked by sha256) or --trust-source to run the source stored in it")

@@ -6,6 +6,13 @@ import os
 import numpy as np
 import pytest
 
+# The tests' own trust file (problems/sources.py), inherited by the commands they start: a
+# test run neither reads nor grows the user's.
+if "PERIODIC_CRUISE_TRUST_FILE" not in os.environ:
+    import tempfile
+    os.environ["PERIODIC_CRUISE_TRUST_FILE"] = os.path.join(tempfile.mkdtemp(prefix="pc-trust-"),
+                                                            "trusted-sources")
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLAT_CONFIG = os.path.join(ROOT, "configs", "flat_earth.yaml")
 

@@ -19,14 +19,43 @@ ModelIdentityError = ProblemIdentityError     # the name the commands catch
 
 
 @lru_cache(maxsize=32)
-def _rebuild_cached(identity_json: str, what: str) -> PeriodicProblem:
-    return rebuild(json.loads(identity_json), what)
+def _rebuild_cached(identity_json: str, what: str, problem_file: str | None,
+                    trust_source: bool) -> PeriodicProblem:
+    return rebuild(json.loads(identity_json), what, problem_file, trust_source)
 
 
-def problem_of(sol: OrbitSolution, what: str = "solution") -> PeriodicProblem:
+def problem_of(sol: OrbitSolution, what: str = "solution", problem_file: str | None = None,
+               trust_source: bool = False) -> PeriodicProblem:
     """The problem a stored solution was computed with, rebuilt and checked (its file's
-    sha256 and the fingerprint of the symbolic problem); ProblemIdentityError if not."""
-    return _rebuild_cached(json.dumps(sol.problem, sort_keys=True), what)
+    sha256 and the fingerprint of the symbolic problem); ProblemIdentityError if not.
+
+    A problem file's code runs only when the user chose it (problems/sources.py):
+    `problem_file` names a copy of it, `trust_source` confirms the source stored in the
+    solution; otherwise that source must be one already run on this machine."""
+    problem = _rebuild_cached(json.dumps(sol.problem, sort_keys=True), what, problem_file,
+                              bool(trust_source))
+    check_shapes(problem, sol, what)
+    return problem
+
+
+def check_shapes(problem: PeriodicProblem, sol: OrbitSolution, what: str) -> None:
+    """A stored solution whose arrays fit its problem (rows of states, controls and
+    costates, the design parameters, the open ends, the arcs' levels)."""
+    from .solution import SolutionFileError
+    n_open = sum(1 for n in problem.state_names if not problem.boundary[n].closes)
+    rows = {"states": (sol.X.shape[0], problem.n_x), "controls": (sol.U.shape[0], problem.n_u),
+            "costates": (sol.lam.shape[0], problem.n_x), "X_end": (sol.X_end.size, n_open)}
+    for name, (got, want) in rows.items():
+        if got != want:
+            raise SolutionFileError(f"{what}: {got} rows of {name}, its problem {problem.name!r} "
+                                    f"has {want}")
+    if sorted(sol.design) != sorted(problem.design_names):
+        raise SolutionFileError(f"{what}: design parameters {sorted(sol.design)}, its problem has "
+                                f"{sorted(problem.design_names)}")
+    unknown = [lv for lv in sol.levels if lv and lv not in problem.levels]
+    if unknown:
+        raise SolutionFileError(f"{what}: arcs at levels {unknown} its problem does not have "
+                                f"({sorted(problem.levels)})")
 
 
 def node_levels(sol: OrbitSolution) -> np.ndarray:

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .mesh import OrbitGrid, PhaseMesh
+from .npzfile import CheckedNpz, NpzError
 from .output import npz_bytes, write_atomic  # noqa: F401  (write_atomic re-exported: the one atomic writer)
 
 FORMAT_NAME = "periodic-cruise-solution"
@@ -158,51 +158,118 @@ def save_solution(sol: OrbitSolution, path: str) -> None:
     write_atomic(path, solution_bytes(sol))
 
 
-def _read_arrays(path: str) -> dict:
+MAX_PHASES = 10_000
+MAX_DEGREE = 200          # LGR points in a segment (refinement stops at 12 by default)
+
+
+def _open_checked(path: str) -> CheckedNpz:
     if not os.path.exists(path):
         raise SolutionFileError(f"{path}: no such file")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        z = CheckedNpz(path)
+    except NpzError as exc:
+        raise SolutionFileError(f"{path}: {exc}") from None
+    except (OSError, ValueError, EOFError) as exc:
         raise SolutionFileError(f"{path}: not a readable solution file ({type(exc).__name__})") from None
-    if "format" not in data or str(data["format"]) != FORMAT_NAME:
+    return z
+
+
+def _check_format(z: CheckedNpz, path: str) -> None:
+    if "format" not in z or z.shape("format") != () or z.headers["format"][1].kind != "U" \
+            or z.text("format") != FORMAT_NAME:
         raise SolutionFileError(f"{path}: not a periodic-cruise solution (key 'format' missing or foreign)")
-    version = int(data.get("format_version", -1))
+    if "format_version" not in z or z.shape("format_version") != () \
+            or z.headers["format_version"][1].kind not in "iu":
+        raise SolutionFileError(f"{path}: key 'format_version' must be an integer scalar")
+    version = int(z.scalar("format_version", "iu"))
     if version != FORMAT_VERSION:
         raise SolutionFileError(
             f"{path}: key 'format_version' is {version}, this program reads version {FORMAT_VERSION}"
             + (" (written by an older version: run optimize again)" if 0 < version < FORMAT_VERSION else ""))
-    return data
+
+
+def _json_text(z: CheckedNpz, name: str, path: str, kind=dict):
+    try:
+        value = json.loads(z.text(name))
+    except ValueError:
+        raise SolutionFileError(f"{path}: key {name!r} is not valid JSON") from None
+    if not isinstance(value, kind):
+        raise SolutionFileError(f"{path}: key {name!r} must hold a JSON {kind.__name__}")
+    return value
+
+
+def _read_meshes(z: CheckedNpz, path: str) -> list:
+    P = int(z.scalar("n_phases", "iu"))
+    if not 1 <= P <= MAX_PHASES:
+        raise SolutionFileError(f"{path}: key 'n_phases' is {P}, expected 1 to {MAX_PHASES}")
+    meshes = []
+    for p in range(P):
+        S = z.shape(f"phase{p}_mesh_fractions")
+        if len(S) != 1:
+            raise SolutionFileError(f"{path}: key 'phase{p}_mesh_fractions' must be 1-D")
+        fr = z.get(f"phase{p}_mesh_fractions", S, "f")
+        dg = z.get(f"phase{p}_mesh_degrees", S, "iu")
+        if np.any(dg < 1) or np.any(dg > MAX_DEGREE):
+            raise SolutionFileError(f"{path}: key 'phase{p}_mesh_degrees' must be 1 to {MAX_DEGREE}")
+        try:
+            meshes.append(PhaseMesh(fr, dg))
+        except ValueError as exc:
+            raise SolutionFileError(f"{path}: phase {p}'s mesh: {exc}") from None
+    return meshes
+
+
+def _read_phases(z: CheckedNpz, meshes: list, path: str) -> tuple:
+    """States, controls and costates, their shapes checked against the meshes first."""
+    n_x = z.shape("phase0_states")[0] if len(z.shape("phase0_states")) == 2 else -1
+    n_u = z.shape("phase0_controls")[0] if len(z.shape("phase0_controls")) == 2 else -1
+    if n_x < 1 or n_u < 0:
+        raise SolutionFileError(f"{path}: keys 'phase0_states' and 'phase0_controls' must be 2-D")
+    X, U, lam = [], [], []
+    for p, mesh in enumerate(meshes):
+        m = mesh.n_points
+        z.get(f"phase{p}_range", (m + 1,), "f")
+        X.append(z.get(f"phase{p}_states", (n_x, m + 1), "f")[:, :-1])
+        U.append(z.get(f"phase{p}_controls", (n_u, m), "f"))
+        lam.append(z.get(f"phase{p}_costates", (n_x, m + 1), "f")[:, :-1])
+    return np.hstack(X), np.hstack(U), np.hstack(lam)
 
 
 def load_solution(path: str) -> OrbitSolution:
-    """Read a stored solution; raise SolutionFileError with a one-line reason."""
-    data = _read_arrays(path)
-    try:
-        P = int(data["n_phases"])
-        meshes, X, U, lam = [], [], [], []
-        for p in range(P):
-            meshes.append(PhaseMesh(data[f"phase{p}_mesh_fractions"], data[f"phase{p}_mesh_degrees"]))
-            X.append(data[f"phase{p}_states"][:, :-1])
-            U.append(data[f"phase{p}_controls"])
-            lam.append(data[f"phase{p}_costates"][:, :-1])
-        sol = OrbitSolution(
-            problem=json.loads(str(data["problem_json"])),
-            levels=[str(s) for s in data["levels"]],
-            level_values=np.asarray(data["level_values"], float),
-            durations=np.asarray(data["phase_durations"], float),
-            meshes=meshes, X=np.hstack(X), U=np.hstack(U), lam=np.hstack(lam),
-            J=float(data["J"]), X_end=np.asarray(data["X_end"], float),
-            design=json.loads(str(data["design_json"])), status=str(data["status"]),
-            stats=json.loads(str(data["stats_json"])), config_text=str(data["config_yaml"]),
-            along={k[len("along_"):]: data[k] for k in data if k.startswith("along_")
-                   and k != "along_range"},
-        )
-    except KeyError as exc:
-        raise SolutionFileError(f"{path}: key {exc.args[0]!r} missing") from None
-    except (ValueError, IndexError, TypeError) as exc:
-        raise SolutionFileError(f"{path}: inconsistent solution arrays ({exc})") from None
-    if sol.X.shape[1] != sol.grid.n or sol.durations.shape != (P,) or sol.level_values.shape != (P,):
-        raise SolutionFileError(f"{path}: array sizes do not match the stored mesh")
-    return sol
+    """Read a stored solution; raise SolutionFileError with a one-line reason.  Every
+    array's declared shape is checked before it is read (transcription/npzfile.py), and
+    nothing in the file is executed."""
+    with _open_checked(path) as z:
+        try:
+            return _solution_from(z, path)
+        except KeyError as exc:
+            raise SolutionFileError(f"{path}: key {exc.args[0]!r} missing") from None
+        except NpzError as exc:
+            raise SolutionFileError(f"{path}: {exc}") from None
+
+
+def _solution_from(z: CheckedNpz, path: str) -> OrbitSolution:
+    _check_format(z, path)
+    meshes = _read_meshes(z, path)
+    P = len(meshes)
+    X, U, lam = _read_phases(z, meshes, path)
+    n = X.shape[1]
+    along = {k[len("along_"):]: z.get(k, (n,), "f") for k in z.names()
+             if k.startswith("along_") and k != "along_range"}
+    z.get("along_range", (n,), "f")
+    n_open = z.shape("X_end")
+    if len(n_open) != 1 or n_open[0] > X.shape[0]:
+        raise SolutionFileError(f"{path}: key 'X_end' must be 1-D with at most one value per state")
+    design = _json_text(z, "design_json", path)
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in design.values()):
+        raise SolutionFileError(f"{path}: key 'design_json' must map names to numbers")
+    return OrbitSolution(
+        problem=_json_text(z, "problem_json", path),
+        levels=[str(s) for s in z.get("levels", (P,), "U")],
+        level_values=np.asarray(z.get("level_values", (P,), "fiu"), float),
+        durations=np.asarray(z.get("phase_durations", (P,), "f"), float),
+        meshes=meshes, X=X, U=U, lam=lam,
+        J=float(z.scalar("J", "f")), X_end=np.asarray(z.get("X_end", n_open, "f"), float),
+        design=design, status=z.text("status"),
+        stats=_json_text(z, "stats_json", path), config_text=z.text("config_yaml"),
+        along=along,
+    )
