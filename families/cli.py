@@ -33,6 +33,8 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     parser = config_parser("family", __doc__, "family")
     parser.add_argument("--quiet", action="store_true", help="no line per member")
+    from verify.cli import add_problem_arguments
+    add_problem_arguments(parser)
     args = parser.parse_args(argv)
     from .config import load_family_config
     return run_config_command("family", load_family_config, args, _run)
@@ -43,6 +45,7 @@ def _run(cfg, out: str, args) -> int:
     from .run import run_family
     from .store import write_family
     log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    cfg.problem_file, cfg.trust_source = args.problem, args.trust_source
     try:
         run = run_family(cfg, log, checkpoint=lambda part: write_family(part, cfg, out),
                          every=CHECKPOINT_EVERY)

@@ -77,9 +77,10 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
     from problems import ProblemIdentityError, rebuild
     from .bifurcation import locate_period_doubling, switch_to_two_period
     path = cfg.period_doubling
+    from transcription.npzfile import CheckedNpz
     try:
-        with np.load(path, allow_pickle=False) as z:
-            fam = {k: z[k] for k in z.files}
+        with CheckedNpz(path) as z:     # headers checked first: bounded, passive data
+            fam = {k: z.get(k) for k in z.names()}
     except (OSError, ValueError) as exc:
         raise ConfigError(cfg.path, "start.period_doubling", "a readable family.npz",
                           f"{path}: {type(exc).__name__}") from None
@@ -87,7 +88,8 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
         raise ConfigError(cfg.path, "start.period_doubling", "a family.npz written by this version "
                           "of family", path)
     try:
-        problem = rebuild(json.loads(str(fam["problem_json"])), path)
+        problem = rebuild(json.loads(str(fam["problem_json"])), path, cfg.problem_file,
+                          cfg.trust_source)
     except ProblemIdentityError as exc:
         raise ConfigError(cfg.path, "start.period_doubling", "a family of a problem this program "
                           "builds", str(exc)) from None
@@ -143,8 +145,9 @@ def start_orbit(cfg: FamilyConfig, log=print):
     sol = _start_solution(cfg)
     key = "start.solution" if cfg.start_solution else "start.config"
     try:
-        problem = problem_of(sol, cfg.start_solution or cfg.start_config)
-    except ProblemIdentityError as exc:
+        problem = problem_of(sol, cfg.start_solution or cfg.start_config, cfg.problem_file,
+                             cfg.trust_source)
+    except (ProblemIdentityError, SolutionFileError) as exc:
         raise ConfigError(cfg.path, key, "a solution of a problem this program builds", str(exc)) from None
     if sol.stats.get("active_bounds"):
         raise ConfigError(cfg.path, key, "an orbit with no active constraint (continuation shoots "

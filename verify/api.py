@@ -200,7 +200,7 @@ def verify_direct(problem, sol: OrbitSolution, active: list) -> Verification:
 
 
 def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
-                    direct_check: bool = True, progress=None) -> Verification:
+                    direct_check: bool = True, progress=None, problem=None) -> Verification:
     """Close a stored orbit by shooting and run the sufficiency tests on it.
 
     Parameters
@@ -216,6 +216,9 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         Also run the direct second-variation test.
     progress : callable(str), optional
         Hears what the verification is doing (each shooting iteration, each stage).
+    problem : PeriodicProblem, optional
+        The solution's problem, already rebuilt (transcription.analysis.problem_of, with the
+        user's --problem or --trust-source); by default it is rebuilt here.
 
     Ctrl-C (transcription.interrupt) after the orbit is closed returns the shooting result
     without the tests, with report["interrupted"] set.
@@ -227,7 +230,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
     path = os.fspath(solution) if isinstance(solution, (str, os.PathLike)) else None
     sol = load_solution(path) if path is not None else solution
     fixed = is_fixed_period(sol, period)
-    problem = problem_of(sol, path or "solution")
+    problem = problem if problem is not None else problem_of(sol, path or "solution")
     active = sol.stats.get("active_bounds", [])
     if active:
         ver = verify_direct(problem, sol, active)

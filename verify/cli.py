@@ -140,6 +140,7 @@ def _main(argv) -> int:
     parser.add_argument("--period", choices=("auto", "free", "fixed"), default="auto",
                         help="verify as a free-period orbit (H = J) or at its stored period; "
                              "auto: fixed when the run that wrote it held the period")
+    add_problem_arguments(parser)
     args = parser.parse_args(argv)
     out = args.json or os.path.join(os.path.dirname(args.solution), "verification.json")   # as the user named it
     try:
@@ -177,14 +178,28 @@ class Progress:
             print(f"verify: {text}  ({elapsed:.1f} s)", file=sys.stderr, flush=True)
 
 
+def add_problem_arguments(parser) -> None:
+    """--problem and --trust-source: how a result's problem file may be run (problems/sources.py)."""
+    parser.add_argument("--problem", metavar="FILE",
+                        help="the problem file the result was computed with (a copy anywhere, "
+                             "checked by its sha256)")
+    parser.add_argument("--trust-source", action="store_true",
+                        help="run the problem source stored in the result (needed only for a "
+                             "problem file never run on this machine)")
+
+
 def _run(sol, args, out: str) -> int:
     from problems import ProblemIdentityError
+    from transcription.analysis import problem_of
     from .api import verify_solution
     try:
-        ver = verify_solution(sol, nodes=args.nodes, period=args.period, progress=Progress())
-    except ProblemIdentityError as exc:
-        print(f"verify: error: {args.solution}: {exc}", file=sys.stderr)
+        problem = problem_of(sol, args.solution, args.problem, args.trust_source)
+    except (ProblemIdentityError, SolutionFileError) as exc:
+        print(f"verify: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        ver = verify_solution(sol, nodes=args.nodes, period=args.period, progress=Progress(),
+                              problem=problem)
     except (RuntimeError, ValueError, ArithmeticError) as exc:
         interrupt.check()
         print(f"verify: the tests failed numerically on the converged orbit: {exc}", file=sys.stderr)
