@@ -306,6 +306,55 @@ def _check_problem_guess(src, problem, guess: GuessConfig) -> None:
         raise ConfigError(src, "guess.thrust_fraction", "a number in (0, 1)", extra["thrust_fraction"])
 
 
+# The linear solvers Ipopt 3.14 names; which of them load depends on the build and on the
+# libraries installed (HSL's libhsl, Pardiso's), so each is tried before it is accepted.
+IPOPT_LINEAR_SOLVERS = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso",
+                        "pardisomkl", "wsmp")
+# A tiny NLP solved with one linear solver, in a child process: an HSL solver whose library
+# is missing makes Ipopt fail with Invalid_Option at the first solve, a name this build does
+# not know makes nlpsol raise, and ma97 without its library crashed the process (SIGSEGV).
+_LINEAR_SOLVER_PROBE = """
+import sys
+import casadi as ca
+x = ca.SX.sym("x")
+s = ca.nlpsol("probe", "ipopt", {"x": x, "f": (x - 1) ** 2},
+              {"ipopt.linear_solver": sys.argv[1], "ipopt.print_level": 0, "ipopt.sb": "yes",
+               "print_time": False})
+s(x0=0)
+sys.exit(0 if s.stats()["success"] else 3)
+"""
+_LINEAR_SOLVER_LOADS: dict = {"mumps": True}     # the default every run uses
+
+
+def linear_solvers_that_load(names) -> list:
+    """The names among `names` with which Ipopt solves a tiny NLP here (cached per process;
+    every probe runs in its own child process, all at once)."""
+    import subprocess
+    import sys
+    todo = [n for n in names if n not in _LINEAR_SOLVER_LOADS]
+    procs = {n: subprocess.Popen([sys.executable, "-c", _LINEAR_SOLVER_PROBE, n],
+                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL) for n in todo}
+    for n, proc in procs.items():
+        try:
+            _LINEAR_SOLVER_LOADS[n] = proc.wait(timeout=120) == 0
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            _LINEAR_SOLVER_LOADS[n] = False
+    return [n for n in names if _LINEAR_SOLVER_LOADS[n]]
+
+
+def _check_linear_solver(src, value: str) -> str:
+    if linear_solvers_that_load([value]):
+        return value
+    available = ", ".join(linear_solvers_that_load(IPOPT_LINEAR_SOLVERS))
+    why = (f"{value} needs a library that is not installed here" if value in IPOPT_LINEAR_SOLVERS
+           else f"Ipopt has no linear solver named {value!r}")
+    raise ConfigError(src, "solver.linear_solver", f"a linear solver this Ipopt can load: "
+                      f"{available} ({why})", show_got=False)
+
+
 def _solver(src, data) -> dict:
     s = check_mapping(src, "solver", data.get("solver"), set(SOLVER_KEYS))
     solver = {}
@@ -316,6 +365,8 @@ def _solver(src, data) -> dict:
         else:
             solver[k] = check_number(src, f"solver.{k}", v, integer=typ is int,
                                      positive=k != "print_level", nonneg=k == "print_level")
+    if "linear_solver" in solver:
+        solver["linear_solver"] = _check_linear_solver(src, solver["linear_solver"])
     return solver
 
 

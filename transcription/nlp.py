@@ -510,7 +510,9 @@ class PeriodicCollocationNLP:
             durations=durations, level_values=self.level_values.copy(), X=X, X_end=X_end, U=U,
             p=p, lam=lam, lam_g=lam_g, lam_x=lam_x, T_nodes=T_nodes,
             active_bounds=self.active_bounds(z, lam_x, lam_g),
-            iterations=int(stats.get("iter_count", -1)),
+            # Ipopt stopped before its first iteration (a linear solver that does not load)
+            # records none, and its iter_count is then uninitialized memory.
+            iterations=int(stats.get("iter_count", -1)) if stats.get("iterations") else 0,
             build_seconds=self.build_seconds, solve_seconds=solve_seconds, z=z,
             achieved=_achieved(stats))
 
