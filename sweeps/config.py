@@ -41,10 +41,24 @@ class SweepConfig:
     text: str = ""
     base_values: dict = field(default_factory=dict)   # the base run's value of each name
     base_bounds: dict = field(default_factory=dict)   # bound name -> the base run's (lo, hi)
+    problem_ref: dict = field(default_factory=dict)   # builtin + options, or file + sha256
+    problem_sources: dict = field(default_factory=dict)   # file -> the source the workers build
+    guess_sha256: str | None = None                   # the base run's stored guess, if any
 
     @property
     def base_dir(self) -> str:
         return os.path.dirname(os.path.abspath(self.base_path))
+
+    @property
+    def key(self) -> str:
+        """sha256 of everything that determines the points' results: the base config's
+        content, the problem's code (or builtin), the base run's guess file, and whether
+        points are verified.  Points are then keyed by their swept values alone."""
+        import hashlib
+        import json
+        what = {"name": self.name, "base": self.base_data, "problem": self.problem_ref,
+                "guess": self.guess_sha256, "verify": self.verify}
+        return hashlib.sha256(json.dumps(what, sort_keys=True, default=repr).encode()).hexdigest()
 
 
 def _number(v) -> bool:
@@ -148,12 +162,40 @@ def load_sweep_config(path: str) -> SweepConfig:
     except ConfigError as exc:
         raise ConfigError(src, "base", "a valid run config", str(exc)) from None
     names, points = _points(src, data)
+    _check_distinct(src, data, points)
     base_values, base_bounds = _check_names(src, names, base_cfg)
     verify = check_bool(src, "verify", data.get("verify", True))
     out = check_mapping(src, "output", data.get("output"), {"plots"})
     plots = check_bool(src, "output.plots", out.get("plots", True))
-    return SweepConfig(name, path, base_path, base_data, names, points, verify, plots, text, base_values,
-                       base_bounds)
+    cfg = SweepConfig(name, path, base_path, base_data, names, points, verify, plots, text, base_values,
+                      base_bounds)
+    _problem_content(cfg, base_cfg)
+    return cfg
+
+
+def _check_distinct(src: str, data: dict, points: list) -> None:
+    from .plan import point_id
+    seen = {}
+    for i, p in enumerate(points):
+        pid = point_id(p)
+        if pid in seen:
+            key = f"points[{i}]" if "points" in data else "grid"
+            raise ConfigError(src, key, f"distinct points (point {i} repeats point {seen[pid]})", p)
+        seen[pid] = i
+
+
+def _problem_content(cfg: SweepConfig, base_cfg) -> None:
+    """What the points' tasks carry of the problem: its code, read here once."""
+    import hashlib
+    spec = base_cfg.problem.spec
+    if spec.builtin is not None:
+        cfg.problem_ref = {"builtin": spec.builtin, "options": dict(spec.options)}
+    else:
+        cfg.problem_ref = {"file": os.path.abspath(spec.file), "sha256": spec.sha256}
+        cfg.problem_sources = {os.path.abspath(spec.file): spec.source}
+    if base_cfg.guess.source and os.path.isfile(base_cfg.guess.source):
+        with open(base_cfg.guess.source, "rb") as fh:
+            cfg.guess_sha256 = hashlib.sha256(fh.read()).hexdigest()
 
 
 def apply_overrides(data: dict, overrides: dict, base_bounds: dict) -> dict:

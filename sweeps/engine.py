@@ -1,8 +1,12 @@
 """Running a sweep: in this process (one worker) or on Dask (a LocalCluster, or a scheduler at
 an address), resumable, loss-free, with the results written by this process as they finish.
 
-Finished points (a point folder with status.json, written last) are never recomputed: a
-rerun loads them and feeds their solutions to their children.  Each point's task depends
+Finished points (a point folder with status.json, written last, carrying the sweep's key)
+are never recomputed: a rerun loads them and feeds their solutions to their children.  A
+point that failed for a reason of the problem's own (a solver status, a value the problem
+refuses) is finished too; one that failed otherwise (a lost worker, a full disk, a worker
+that computed another problem) is run again.  Every result is checked against the
+problem identity this process expects for its values before it is stored.  Each point's task depends
 on its warm-start parent's task, so Dask runs the tree's branches in parallel; a worker
 that dies mid-point is Dask's to retry elsewhere, and the sweep reports every point that
 needed more than one attempt.
@@ -15,7 +19,7 @@ from dataclasses import dataclass, field
 
 from transcription import interrupt
 from .plan import BASE, plan
-from .point import failed_result, run_point
+from .point import failed_result, point_identity, run_point
 from .store import load_finished, write_point
 
 
@@ -35,25 +39,58 @@ class SweepRun:
     t0: float = field(default_factory=time.perf_counter)
 
     last: dict | None = None
+    refused: list = field(default_factory=list)          # ids whose result had another identity
+    _expected: dict = field(default_factory=dict)
 
     def record(self, result: dict) -> None:
-        write_point(self.out, result)
+        result = self.checked(result)
+        write_point(self.out, result, self.cfg.key)
         self.results[result["id"]] = {k: v for k, v in result.items() if k != "solution"}
         self.last = result
+
+    def checked(self, result: dict) -> dict:
+        """The result, or a failed one if it was computed with another problem than the one
+        this process builds for its values (a worker with other code or another file)."""
+        got = result.get("identity")
+        if got is None:
+            return result
+        want = self.expected_identity(result["values"])
+        differ = [k for k in ("builtin", "options", "sha256", "parameters", "fingerprint")
+                  if got.get(k) != want.get(k)]
+        if not differ:
+            return result
+        self.refused.append(result["id"])
+        why = (f"refused: the worker computed another problem ({', '.join(differ)} differ: "
+               f"fingerprint {str(got.get('fingerprint'))[:12]}, expected {want['fingerprint'][:12]})")
+        return dict(failed_result(result["id"], result["values"], why), identity=got,
+                    warm_start=result.get("warm_start", ""), seconds=result.get("seconds"))
+
+    def expected_identity(self, values: dict) -> dict:
+        from problems import sources
+        from transcription.config import build_from_config
+        from .config import apply_overrides
+        params = tuple(sorted((k, v) for k, v in values.items() if not k.startswith("bounds.")))
+        if params not in self._expected:
+            data = apply_overrides(self.cfg.base_data, dict(params), self.cfg.base_bounds)
+            with sources.provided(self.cfg.problem_sources):
+                problem = build_from_config(self.cfg.base_path, data, self.cfg.base_dir)
+            self._expected[params] = point_identity(problem)
+        return self._expected[params]
 
 
 def tasks_of(run: SweepRun, base_solution: bytes | None) -> dict:
     """The static part of every planned point's task."""
     cfg = run.cfg
     common = {"data": cfg.base_data, "base_bounds": cfg.base_bounds, "source": cfg.path,
-              "base_dir": cfg.base_dir, "verify": cfg.verify, "base_solution": base_solution}
+              "base_dir": cfg.base_dir, "verify": cfg.verify, "base_solution": base_solution,
+              "problem_sources": cfg.problem_sources}
     return {p.id: dict(common, id=p.id, values=p.values) for p in run.planned}
 
 
 def new_run(cfg, out: str) -> SweepRun:
     planned = plan(cfg.points, cfg.names, cfg.base_values)
     run = SweepRun(cfg, out, planned)
-    run.results.update(load_finished(out, [p.id for p in planned]))
+    run.results.update(load_finished(out, [p.id for p in planned], cfg.key))
     run.skipped = len(run.results)
     return run
 
@@ -85,29 +122,76 @@ def _parent_input(run: SweepRun, p, solutions: dict):
     return {"id": p.parent, "solution": stored_solution(run.out, p.parent)}
 
 
+class SchedulerLost(RuntimeError):
+    """The Dask scheduler went away during the sweep; the message is one line."""
+
+
 def start_cluster(workers: int, scheduler: str | None):
-    """(client, cluster or None, description)."""
+    """(client, cluster or None, description).
+
+    A LocalCluster listens on 127.0.0.1 only, talks TLS with a key pair made for this run
+    (so no other local process can submit work to it), and serves no HTTP endpoint: no
+    dashboard, no /health or /metrics routes (Dask opens an HTTP server on the scheduler
+    and each worker even with the dashboard off; they are stopped once the cluster is up).
+    A scheduler at an address is reached with Dask's own security configuration
+    (distributed.comm.tls.*, see the README)."""
     import logging
 
     import dask
     from distributed import Client, LocalCluster
     # The workers' statistical profiler samples the running point every 10 ms (GIL
     # contention, 2-5 % of a point here); a sweep does not need it.
-    dask.config.set({"distributed.worker.profile.enabled": False})
+    dask.config.set({"distributed.worker.profile.enabled": False,
+                     "distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []})
     if scheduler:
         client = Client(scheduler, timeout="20s")
         return client, None, f"Dask scheduler {scheduler}"
     # One thread per process: a point is single-threaded numerics, and processes keep the
     # GIL out of the way.  The workers inherit this process's environment (OMP and BLAS
     # threads set to 1 by the command).
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    return Client(cluster), cluster, f"Dask LocalCluster, {workers} workers"
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           security=True, dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    stop_http_servers(client, cluster)
+    return client, cluster, f"Dask LocalCluster, {workers} workers (TLS, 127.0.0.1)"
 
 
-def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll: float = 0.5) -> None:
+def _stop_worker_http(dask_worker) -> None:
+    server = getattr(dask_worker, "http_server", None)
+    if server is not None:
+        server.stop()
+
+
+def stop_http_servers(client, cluster) -> None:
+    server = getattr(cluster.scheduler, "http_server", None)
+    if server is not None:
+        cluster.sync(_call_in_loop, server.stop)
+    client.run(_stop_worker_http)
+
+
+async def _call_in_loop(fn) -> None:
+    fn()
+
+
+def http_ports(client, cluster) -> list:
+    """The HTTP ports still listening on the scheduler and the workers (for the tests)."""
+    def listening(server) -> list:
+        socks = getattr(server, "_sockets", {}).values() if server is not None else ()
+        return [s.getsockname()[1] for s in socks if s.fileno() != -1]
+
+    def worker_ports(dask_worker):
+        return listening(getattr(dask_worker, "http_server", None))
+    ports = listening(getattr(cluster.scheduler, "http_server", None))
+    for found in client.run(worker_ports).values():
+        ports += found
+    return ports
+
+
+def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll: float = 0.5,
+             patience: float = 10.0) -> None:
     """Submit every unfinished point with its parent's future as a dependency; write each
-    result as it arrives; stop (cancelling the rest) on Ctrl-C."""
+    result as it arrives; stop (cancelling the rest) on Ctrl-C; raise SchedulerLost when
+    the client has been cut off from the scheduler for `patience` seconds."""
     from distributed import wait
     tasks = tasks_of(run, base_solution)
     futures = {}
@@ -122,24 +206,54 @@ def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll:
     pending = set(futures.values())
     by_key = {f.key: pid for pid, f in futures.items()}
     workers = set(client.scheduler_info()["workers"])
+    cut_off = None
     try:
         while pending:
             interrupt.check()
+            cut_off = _connection(client, cut_off, patience)
             try:
                 done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
             except TimeoutError:           # nothing finished within `poll`: look for Ctrl-C again
                 workers = _watch_workers(run, client, workers)
                 continue
             for f in done:
-                run.record(f.result() if f.status == "finished" else _lost(by_key[f.key], tasks, f))
+                if f.status == "cancelled" and client.status != "running":
+                    raise SchedulerLost(f"the connection closed ({client.status})")
+                run.record(_result_of(f, by_key[f.key], tasks))
                 progress(run)
             workers = _watch_workers(run, client, workers)
     except BaseException:
-        client.cancel(list(pending))
+        try:
+            client.cancel(list(pending))
+        except Exception:
+            pass
         raise
     finally:
         _attempts(run, client)
     run.complete = True
+
+
+def _connection(client, cut_off, patience: float):
+    """When the client lost its scheduler (None while connected); SchedulerLost after
+    `patience` seconds without it."""
+    if client.status == "running":
+        return None
+    now = time.perf_counter()
+    if client.status in ("closed", "closing", "failed"):
+        raise SchedulerLost(f"the client is {client.status}")
+    if cut_off is not None and now - cut_off > patience:
+        raise SchedulerLost(f"no connection for {patience:.0f} s")
+    return cut_off if cut_off is not None else now
+
+
+def _result_of(future, pid: str, tasks: dict) -> dict:
+    if future.status == "finished":
+        try:
+            return future.result()
+        except Exception as exc:     # the result could not be fetched (a worker gone with it)
+            return dict(failed_result(pid, tasks[pid]["values"], f"its result was lost: "
+                                      f"{type(exc).__name__}: {exc}"), seconds=float("nan"))
+    return _lost(pid, tasks, future)
 
 
 def _lost(pid: str, tasks: dict, future) -> dict:

@@ -1,10 +1,12 @@
 """One point of a sweep: a pure function from its inputs to a result, run in a Dask worker or
 in the sweep's own process alike.
 
-The inputs are plain data (the base run's YAML document, the swept values, the parent's
-solution as bytes), and so is the result (the summary, the verification report, the
-solution as bytes): a worker needs no shared file system, and the sweep process alone
-writes the output folder.
+The inputs are plain data (the base run's YAML document, the problem file's source as the
+sweep read it, the swept values, the parent's solution as bytes), and so is the result
+(the summary, the verification report, the solution as bytes, and the identity of the
+problem it was computed with): a worker needs no shared file system and never builds a
+problem from its own, and the sweep process alone writes the output folder, after
+checking that identity.
 """
 from __future__ import annotations
 
@@ -30,58 +32,102 @@ def _log_attempt(point_id: str) -> None:
     worker.log_event("sweep-attempt", {"point": point_id, "worker": worker.address, "pid": os.getpid()})
 
 
-def _solve(data: dict, source: str, base_dir: str, warm: bytes | None, tmp: str):
-    from transcription import optimize
-    if warm is not None:
-        path = os.path.join(tmp, "warm_start.npz")
-        with open(path, "wb") as fh:
-            fh.write(warm)
-        data = dict(data, guess=dict(data.get("guess") or {}, **{"from": path}))
+def _parse(data: dict, source: str, base_dir: str, warm_path: str | None = None):
     from transcription.config import parse_config
-    return optimize(parse_config(data, source, base_dir))
+    if warm_path is not None:
+        data = dict(data, guess=dict(data.get("guess") or {}, **{"from": warm_path}))
+    return parse_config(data, source, base_dir)
 
 
-def failed_result(point_id: str, values: dict, message: str = "") -> dict:
-    """A point's result before (or instead of) its solve: status error, nothing computed."""
+def _readable_warm_start(warm: bytes, tmp: str) -> tuple:
+    """(path of the warm start, "") or (None, why it cannot be read): an unreadable parent
+    means a cold start, not a failed point."""
+    from transcription.solution import SolutionFileError, load_solution
+    path = os.path.join(tmp, "warm_start.npz")
+    with open(path, "wb") as fh:
+        fh.write(warm)
+    try:
+        load_solution(path)
+    except SolutionFileError as exc:
+        return None, str(exc).split(": ", 1)[-1]
+    return path, ""
+
+
+def failed_result(point_id: str, values: dict, message: str = "", failure: str = "infrastructure") -> dict:
+    """A point's result before (or instead of) its solve: status error, nothing computed.
+    failure: "infrastructure" (retried by a rerun) or "problem" (the problem's own, kept)."""
     return {"id": point_id, "values": values, "status": "error", "message": message,
-            "summary": None, "verification": None, "solution": None, "warm_start": "cold"}
+            "summary": None, "verification": None, "solution": None, "warm_start": "cold",
+            "failure": failure, "identity": None}
+
+
+def point_identity(problem) -> dict:
+    """What a point's result says it was computed with (the source itself stays out)."""
+    from problems import identity
+    return {k: v for k, v in identity(problem).items() if k != "source"}
 
 
 def run_point(task: dict, parent: dict | None = None) -> dict:
     """Solve (warm from the parent's solution, else cold), verify, and return plain data.
 
     task: id, values, data (the base YAML document), base_bounds, source, base_dir, verify,
-    base_solution (bytes or None).  parent: the parent point's result, when it ran in this
-    sweep.  A failure of any kind is a status and a message, never an exception.
+    base_solution (bytes or None), problem_sources (file -> the source to build: a worker
+    never reads the problem from its own file system).  parent: the parent point's result,
+    when it ran in this sweep.  A failure of any kind is a status and a message, never an
+    exception.
     """
+    from problems import sources
     t0 = time.perf_counter()
     _log_attempt(task["id"])
     out = failed_result(task["id"], task["values"])
-    warm = parent.get("solution") if parent else None
-    warm_from = parent["id"] if warm is not None else "base"
-    warm = warm if warm is not None else task.get("base_solution")
     try:
-        data = apply_overrides(task["data"], task["values"], task["base_bounds"])
-        source = f"{task['source']} (point {task['id']})"
-        with tempfile.TemporaryDirectory() as tmp:
-            res = _solve(data, source, task["base_dir"], warm, tmp) if warm is not None else None
-            out["warm_start"] = warm_from if res is not None else "cold"
-            if res is None or res.summary["status"] not in SOLVED:
-                res = _solve(data, source, task["base_dir"], None, tmp)
-                out["warm_start"] = "cold" if warm is None else f"cold (warm from {warm_from} failed)"
-        out.update(status=res.summary["status"], message=res.summary.get("message", ""),
-                   summary=res.summary)
-        if res.summary["status"] in STORED:    # optimal, or qualified (acceptable, ...)
-            from transcription.solution import solution_bytes
-            out["solution"] = solution_bytes(res.solution)
-            if task["verify"]:
-                _verify(out, res.solution)
+        with sources.provided(task.get("problem_sources") or {}), \
+                tempfile.TemporaryDirectory() as tmp:
+            _solve_point(task, parent, out, tmp)
     except Exception as exc:          # the point fails, the sweep goes on
         from transcription import interrupt
         interrupt.check()
         out["message"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        out["failure"] = _failure_kind(exc)
     out["seconds"] = time.perf_counter() - t0
     return out
+
+
+def _failure_kind(exc: Exception) -> str:
+    """A bad value of the swept parameter (a problem that does not build, a config that
+    does not check) is the problem's own; anything else may pass on a rerun."""
+    from problems import ProblemError
+    from transcription.checks import ConfigError
+    return "problem" if isinstance(exc, (ProblemError, ConfigError)) else "infrastructure"
+
+
+def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
+    from transcription import optimize
+    data = apply_overrides(task["data"], task["values"], task["base_bounds"])
+    source = f"{task['source']} (point {task['id']})"
+    cold = _parse(data, source, task["base_dir"])
+    out["identity"] = point_identity(cold.problem)
+    warm = parent.get("solution") if parent else None
+    warm_from = parent["id"] if warm is not None else "base"
+    warm = warm if warm is not None else task.get("base_solution")
+    res, note = None, ""
+    if warm is not None:
+        path, why = _readable_warm_start(warm, tmp)
+        if path is not None:
+            res = optimize(_parse(data, source, task["base_dir"], path))
+            out["warm_start"] = warm_from
+        else:
+            note = f"cold (the solution of {warm_from} is unreadable: {why})"
+    if res is None or res.summary["status"] not in SOLVED:
+        res = optimize(cold)
+        out["warm_start"] = note or ("cold" if warm is None else f"cold (warm from {warm_from} failed)")
+    out.update(status=res.summary["status"], message=res.summary.get("message", ""),
+               summary=res.summary, failure=None if res.summary["status"] in STORED else "problem")
+    if res.summary["status"] in STORED:    # optimal, or qualified (acceptable, ...)
+        from transcription.solution import solution_bytes
+        out["solution"] = solution_bytes(res.solution)
+        if task["verify"]:
+            _verify(out, res.solution)
 
 
 def _verify(out: dict, solution) -> None:

@@ -12,8 +12,9 @@ from typing import Any
 
 from problems import ProblemError, ProblemSpec, build_problem
 from problems.loader import BUILTINS, default_parameters, load_module
+from problems.sources import provided_source
 from .checks import (BOOLEAN_HINT, ConfigError, check_bool, check_document, check_mapping, check_number,
-                     check_pair, check_path, check_run_name, check_string, read_yaml)
+                     check_pair, check_path, check_run_name, check_string, read_yaml, resolve_path)
 from .refine import RefinementSettings
 
 TOP_KEYS = {"name", "problem", "phases", "mesh", "bounds", "guess", "solver", "output", "structure",
@@ -99,7 +100,11 @@ def _problem_spec(src, raw, base_dir) -> ProblemSpec:
         raise ConfigError(src, "problem", "either problem.file or problem.builtin, not both",
                           show_got=False)
     if "file" in problem:
-        path = check_path(src, "problem.file", problem["file"], base_dir, what="a problem file (.py)")
+        # A sweep's worker builds the source the sweep read, never a file of its own disk.
+        provided = provided_source(resolve_path(base_dir, problem["file"])) \
+            if isinstance(problem["file"], str) else None
+        path = check_path(src, "problem.file", problem["file"], base_dir, must_exist=provided is None,
+                          what="a problem file (.py)")
         if "earth" in problem:
             raise ConfigError(src, "problem.earth", "no earth key with a problem file (it is a "
                               "builtin cruise option)", show_got=False)
