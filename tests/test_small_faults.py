@@ -263,3 +263,28 @@ def test_one_degree_one_segment_is_refined_to_the_true_orbit(tmp_path):
     assert history[0]["degrees"] == [[1], [1]] and history[0]["max_error"] > 0.1
     assert s["mesh_error"] <= s["mesh_tolerance"] and s["n_points"] > 2
     assert s["J"] == pytest.approx(1.757083, abs=2e-6)          # 3.98 %, the two-arc orbit
+
+
+def test_a_segment_the_estimate_cannot_integrate_is_refined_not_a_crash(tmp_path):
+    """One segment of degree 2 per arc, the period freed at once: CVODES cannot cross a segment
+    of the first orbit (CV_TOO_MUCH_WORK), which ended the run (exit 1, a CasADi error).  That
+    segment's error is unknown, so infinite: it is split, and the run goes on to the orbit."""
+    cfg = _mesh_1_1(tmp_path, FLAT_CONFIG)
+    data = yaml.safe_load(open(cfg))
+    data["mesh"]["degree"] = 2
+    open(cfg, "w").write(yaml.safe_dump(data))
+    proc = _cli("transcription.cli", cfg, "--out", str(tmp_path / "out"), "--no-plots", "--quiet")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    s = json.load(open(tmp_path / "out" / "summary.json"))
+    assert s["mesh_history"][0]["max_error"] == float("inf")
+    assert s["status"] == "optimal" and s["J"] == pytest.approx(1.757083, abs=2e-6)
+
+
+def test_an_unknown_segment_error_splits_the_segment():
+    import numpy as np
+    from transcription.mesh import OrbitGrid, PhaseMesh
+    from transcription.refine import RefinementSettings, refine
+    grid = OrbitGrid((PhaseMesh.uniform(2, 4),))
+    phases, changed = refine(grid, [float("inf"), 1e-9], RefinementSettings())
+    assert changed and list(phases[0].degrees) == [3] * 5 + [4]
+    assert np.isclose(phases[0].fractions.sum(), 1.0)

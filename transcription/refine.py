@@ -80,7 +80,7 @@ def _segment_integrator(problem, N: int, rtol: float):
         _INTEGRATORS[key] = ca.integrator(
             f"segment_{N}", "cvodes", dae, -1.0, list(_check_points(N)),
             {"abstol": rtol, "reltol": rtol, "linear_multistep_method": "adams",
-             "max_num_steps": 100000})
+             "max_num_steps": 100000, "disable_internal_warnings": True})
     return _INTEGRATORS[key]
 
 
@@ -113,18 +113,42 @@ def segment_errors(problem, grid: OrbitGrid, durations, X, U, level_nodes, p=Non
     errors = [0.0] * sum(len(v) for v in by_degree.values())
     for N, segs in by_degree.items():
         check_interrupt()
-        # Every segment of a degree in one call, on both cores.
-        I = _segment_integrator(problem, N, rtol).map(len(segs), "thread", 2)
-        x_ode = np.asarray(I(x0=np.column_stack([x[:, 0] for _, x, _ in segs]),
-                             p=np.column_stack([q for _, _, q in segs]))["xf"])
+        x_ode = _integrate_segments(_segment_integrator(problem, N, rtol), segs)
         n_check = _check_points(N).size
         interp = interpolation_matrix(state_points(N), _check_points(N)).T
         for k, (i, x_pts, _) in enumerate(segs):
+            if not np.all(np.isfinite(x_ode[:, k * n_check:(k + 1) * n_check])):
+                # The dynamics cannot be integrated across the segment under its control (the
+                # integrator failed, or ran into a non-finite model): its error is unknown,
+                # so it is not within any tolerance (and is split).
+                errors[i] = float("inf")
+                continue
             x_poly = x_pts @ interp
             scale = np.asarray(scales, float)[:, None] if scales is not None else \
                 1.0 + np.max(np.abs(x_pts), axis=1, keepdims=True)
             errors[i] = float(np.max(np.abs(x_poly - x_ode[:, k * n_check:(k + 1) * n_check]) / scale))
     return errors
+
+
+def _integrate_segments(integrator, segs) -> np.ndarray:
+    """The integrated states at the check points of every segment of one degree, side by
+    side: all in one call, on both cores; where that call fails, segment by segment, a
+    segment that fails giving NaN."""
+    x0 = np.column_stack([x[:, 0] for _, x, _ in segs])
+    params = np.column_stack([q for _, _, q in segs])
+    try:
+        return np.asarray(integrator.map(len(segs), "thread", 2)(x0=x0, p=params)["xf"])
+    except RuntimeError:
+        check_interrupt()
+    columns = []
+    for k in range(len(segs)):
+        try:
+            columns.append(np.asarray(integrator(x0=x0[:, k], p=params[:, k])["xf"]))
+        except RuntimeError:
+            check_interrupt()
+            n_check = integrator.size_out("xf")[1]
+            columns.append(np.full((x0.shape[0], n_check), np.nan))
+    return np.hstack(columns)
 
 
 def refine(grid: OrbitGrid, errors, settings: RefinementSettings) -> tuple:
@@ -140,8 +164,11 @@ def refine(grid: OrbitGrid, errors, settings: RefinementSettings) -> tuple:
                 dg.append(int(N))
                 continue
             changed = True
-            P = int(np.ceil(np.log(e / settings.tolerance) / np.log(max(N, 2))))
-            N_new = int(N) + max(P, 1)
+            if np.isfinite(e):
+                P = int(np.ceil(np.log(e / settings.tolerance) / np.log(max(N, 2))))
+                N_new = int(N) + max(P, 1)
+            else:                       # not integrable across it: split it
+                N_new = settings.max_degree + 1
             if N_new <= settings.max_degree:
                 fr.append(frac)
                 dg.append(N_new)
