@@ -3,8 +3,10 @@
 Exit codes: 0 optimal; 3 a solution is stored but is not plainly optimal (status
 acceptable, mesh_too_coarse or at_bound: the reasons are printed and in summary.json);
 1 the solver failed, or the period collapsed (degenerate); 2 bad input (including an
-output location that cannot be written); 130 interrupted.  Files in DIR are replaced
-atomically; on failure only summary.json is written, and an earlier solution.npz is kept.
+output location that cannot be written); 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+Files in DIR are replaced atomically; on failure only summary.json is written, and an earlier
+solution.npz is kept.  A signal during the figures keeps solution.npz and summary.json and
+says which figures were not written.
 """
 from __future__ import annotations
 
@@ -92,8 +94,8 @@ def _run_args(cfg, out: str, args) -> int:
     try:
         return _run(cfg, out, plots=cfg.plots and not args.no_plots)
     except KeyboardInterrupt:
-        print(f"optimize: interrupted; nothing new written to {out}", file=sys.stderr)
-        return 130
+        print(f"optimize: {interrupt.name()}; nothing new written to {out}", file=sys.stderr)
+        return interrupt.exit_code()
 
 
 def _run(cfg, out: str, plots: bool) -> int:
@@ -117,7 +119,10 @@ def _run(cfg, out: str, plots: bool) -> int:
         save_solution(result.solution, os.path.join(out, "solution.npz"))
         written.append("solution.npz")
     if stored and plots:
-        written += _figures(result, out, cfg.name, summary)
+        try:
+            written += _figures(result, out, cfg.name, summary)
+        except KeyboardInterrupt as exc:
+            return _interrupted_figures(exc, out, summary)
     write_json(os.path.join(out, "summary.json"), summary)
     written.insert(1 if stored else 0, "summary.json")
     print()
@@ -128,10 +133,26 @@ def _run(cfg, out: str, plots: bool) -> int:
     return 0 if summary["status"] == "optimal" else EXIT_QUALIFIED
 
 
+def _interrupted_figures(exc, out: str, summary: dict) -> int:
+    """A signal while the figures were drawn: the solution is stored; write the summary too
+    (with a warning naming the figures not written) and say what is kept."""
+    done = getattr(exc, "figures_written", [])
+    missing = getattr(exc, "figures_missing", ["the figures"])
+    not_written = f"figures not written: {', '.join(missing)}" if missing else "every figure written"
+    summary.setdefault("warnings", []).append(
+        f"{interrupt.name()} while the figures were drawn: {not_written}")
+    write_json(os.path.join(out, "summary.json"), summary)
+    kept = f", figures/ {', '.join(done)}" if done else ""
+    print(f"optimize: {interrupt.name()} while drawing the figures; kept solution.npz, "
+          f"summary.json{kept} in {out}; {not_written}", file=sys.stderr)
+    return interrupt.exit_code()
+
+
 def _figures(result, out: str, title: str, summary: dict) -> list:
     """The figures of a stored solution; one that cannot be drawn is a warning, never a
     failed run (the solution is already written)."""
     from .figures import orbit_figures
+    print(f"drawing the figures in {os.path.join(out, 'figures')}", flush=True)
     try:
         paths = orbit_figures(result.solution, os.path.join(out, "figures"), title)
     except (ArithmeticError, ValueError, RuntimeError, TypeError, IndexError) as exc:

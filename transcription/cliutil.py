@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -14,15 +15,24 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def run_interruptible(prog: str, main, argv, what: str = "run") -> int:
-    """main(argv) with Ctrl-C recorded (interrupt.py); one that arrives before main has
-    installed its own handling is exit 130 and a line, not a traceback."""
+    """main(argv) with Ctrl-C and SIGTERM recorded (interrupt.py); one that arrives before
+    main has installed its own handling is exit 130 (143 for SIGTERM) and a line, not a
+    traceback."""
     from . import interrupt
     try:
         with interrupt.recording():
-            return main(argv)
+            code = main(argv)
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted before the {what} started; nothing written", file=sys.stderr)
-        return 130
+        print(f"{prog}: {interrupt.name()} before the {what} started; nothing written",
+              file=sys.stderr)
+        code = interrupt.exit_code()
+    if interrupt.abandoned():
+        # A factorization a signal left running in a thread (interrupt.call): what the
+        # run keeps is written and said; a normal exit would wait on OpenBLAS's threads.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 def config_parser(prog: str, doc: str, what: str) -> OneLineParser:

@@ -4,10 +4,12 @@ cruise problem's Figs. 3-6).  Plotting reads only the stored arrays and the prob
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 
 from problems.cruise_figures import pyplot, save_figure
+from . import interrupt
 from .analysis import problem_of, solution_view
 from .solution import OrbitSolution, load_solution
 
@@ -29,22 +31,35 @@ def _panels(plt, view, series: list, ylabels: list, title: str, path: str) -> st
     return save_figure(plt, fig, path)
 
 
-def generic_figures(view, out_dir: str, title: str = "") -> list:
-    """states.png, controls.png, outputs.png and phase_portrait.png."""
+def generic_names(problem) -> list:
+    """The files generic_figures writes for a problem, in order."""
+    return (["states.png"] + (["controls.png"] if problem.n_u else [])
+            + (["outputs.png"] if problem.output_names else [])
+            + (["phase_portrait.png"] if problem.n_x >= 2 else []))
+
+
+def generic_figures(view, out_dir: str, title: str = "", paths: list | None = None) -> list:
+    """states.png, controls.png, outputs.png and phase_portrait.png (appended to `paths` as
+    each is written; a recorded Ctrl-C or SIGTERM stops between two figures)."""
     plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     pr = view.problem
     suffix = f" - {title}" if title else ""
-    paths = [_panels(plt, view, list(view.x), list(pr.state_names), "States" + suffix,
-                     os.path.join(out_dir, "states.png"))]
+    paths = [] if paths is None else paths
+    interrupt.check()
+    paths.append(_panels(plt, view, list(view.x), list(pr.state_names), "States" + suffix,
+                         os.path.join(out_dir, "states.png")))
     if pr.n_u:
+        interrupt.check()
         paths.append(_panels(plt, view, list(view.u), list(pr.control_names), "Controls" + suffix,
                              os.path.join(out_dir, "controls.png")))
     if pr.output_names:
+        interrupt.check()
         out = view.outputs()
         paths.append(_panels(plt, view, [out[n] for n in pr.output_names], list(pr.output_names),
                              "Outputs" + suffix, os.path.join(out_dir, "outputs.png")))
     if pr.n_x >= 2:
+        interrupt.check()
         # The two states that move most, relative to their size.
         rel = np.ptp(view.x, axis=1) / np.maximum(np.max(np.abs(view.x), axis=1), 1e-300)
         i, j = np.argsort(-rel)[:2]
@@ -64,13 +79,35 @@ def generic_figures(view, out_dir: str, title: str = "") -> list:
 
 
 def orbit_figures(sol: OrbitSolution, out_dir: str, title: str = "") -> list:
-    """Write the generic figures and the problem's own into out_dir; return the paths."""
+    """Write the generic figures and the problem's own into out_dir; return the paths.
+
+    A KeyboardInterrupt (Ctrl-C or SIGTERM, recorded) leaves with `figures_written` and
+    `figures_missing` (file names) on the exception: the files already written are whole
+    (each is written atomically), the others were not written."""
+    t0 = time.time()
     problem = problem_of(sol)
-    view = solution_view(problem, sol, samples_per_segment=30)
-    paths = generic_figures(view, out_dir, title)
-    if problem.figures_hook is not None:
-        paths += list(problem.figures_hook(view, out_dir, title))
-    return paths
+    paths, hook_done = [], False
+    try:
+        view = solution_view(problem, sol, samples_per_segment=30)
+        generic_figures(view, out_dir, title, paths)
+        if problem.figures_hook is not None:
+            interrupt.check()
+            paths += list(problem.figures_hook(view, out_dir, title))
+            hook_done = True
+        interrupt.check()       # the problem's figures have no check inside
+        return paths
+    except KeyboardInterrupt as exc:
+        written = [os.path.basename(p) for p in paths]
+        if problem.figures_hook is not None and not hook_done and os.path.isdir(out_dir):
+            # the problem's own figures written before the signal (their names are its own)
+            written += sorted(f for f in os.listdir(out_dir) if not f.startswith(".")
+                              and f not in written and os.path.getmtime(os.path.join(out_dir, f)) >= t0)
+        exc.figures_written = written
+        exc.figures_missing = [n for n in generic_names(problem) if n not in written] + (
+            [("the rest of " if len(written) > len(generic_names(problem)) else "")
+             + "the problem's own figures"]
+            if problem.figures_hook is not None and not hook_done else [])
+        raise
 
 
 def figures_from_file(solution_path: str, out_dir: str, title: str = "") -> list:

@@ -113,13 +113,15 @@ def close_orbit(hs: HamiltonianSystem, sol: OrbitSolution, fixed: bool, nodes: i
 
 def _interrupted(shot: ShootingResult) -> Verification:
     """What is known when Ctrl-C stops the tests: the closed orbit, no verdict."""
+    from transcription import interrupt
     o = shot.orbit
     report = {"converged": True, "interrupted": True, "message": shot.message,
               "shooting_history": shot.history, "shooting_iterations": shot.iterations,
               "J": o.J, "H": o.H, "period": o.period, "arcs": list(o.levels),
               "arc_lengths": [float(v) for v in o.durations], "y0": [float(v) for v in o.y0],
               "verdict": "inconclusive",
-              "reason": "interrupted after the orbit was closed: the sufficiency tests did not run"}
+              "reason": f"{interrupt.name()} after the orbit was closed: the sufficiency tests "
+                        "did not run"}
     return Verification(True, shot.message, o, report)
 
 
@@ -162,14 +164,14 @@ def active_intervals(problem, sol: OrbitSolution, name: str, side: str, tol: flo
             "intervals": runs}
 
 
-def verify_direct(problem, sol: OrbitSolution, active: list) -> Verification:
+def verify_direct(problem, sol: OrbitSolution, active: list, progress=None) -> Verification:
     """The verification of a solution with active constraints: the indirect conditions do
     not apply; the necessary conditions and the reduced Hessian on the active-constraint
     null space, on the stored mesh and a refined one, are what is left."""
     bounds = {k: tuple(v) for k, v in sol.stats.get("bounds", {}).items()}
     d = diagnostics(problem, sol)
     where = [active_intervals(problem, sol, *a.rsplit(" ", 1)) for a in active]
-    sv = solution_second_variation(problem, sol, bounds, sol.stats.get("solver"))
+    sv = solution_second_variation(problem, sol, bounds, sol.stats.get("solver"), progress=progress)
     resolved = all(r["status"] == "optimal" for r in sv["resolves"])
     # The first-order conditions are the re-solves' KKT conditions (Ipopt's, to its tolerance);
     # H from the multiplier costates is accurate only to the mesh near constraint junctions,
@@ -220,8 +222,8 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         The solution's problem, already rebuilt (transcription.analysis.problem_of, with the
         user's --problem or --trust-source); by default it is rebuilt here.
 
-    Ctrl-C (transcription.interrupt) after the orbit is closed returns the shooting result
-    without the tests, with report["interrupted"] set.
+    Ctrl-C or SIGTERM (transcription.interrupt) after the orbit is closed returns the
+    shooting result without the tests, with report["interrupted"] set.
 
     Raises SolutionFileError or ProblemIdentityError for a file that cannot be read or
     whose problem cannot be rebuilt exactly.
@@ -233,7 +235,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
     problem = problem if problem is not None else problem_of(sol, path or "solution")
     active = sol.stats.get("active_bounds", [])
     if active:
-        ver = verify_direct(problem, sol, active)
+        ver = verify_direct(problem, sol, active, progress=progress)
     else:
         hs = system_for(problem, sol)
         say = progress or (lambda text: None)

@@ -4,7 +4,7 @@ Shooting on the Hamiltonian system closes the orbit from the stored direct
 solution; then conditions (i)-(v) of the paper's Sec. II are tested.
 Exit codes: 0 the verification ran (whatever the verdict), 1 shooting did
 not converge, 2 bad input (a file that cannot be read, a model that cannot be
-rebuilt exactly, a report that cannot be written), 130 interrupted.
+rebuilt exactly, a report that cannot be written), 130 interrupted (143 SIGTERM).
 """
 from __future__ import annotations
 
@@ -156,8 +156,8 @@ def _main(argv) -> int:
     try:
         return _run(sol, args, out)
     except KeyboardInterrupt:
-        print("verify: interrupted; nothing written", file=sys.stderr)
-        return 130
+        print(f"verify: {interrupt.name()}; nothing written", file=sys.stderr)
+        return interrupt.exit_code()
     except OSError as exc:
         print(f"verify: error: the report cannot be written: {describe_write_failure(exc)}"
               + ("" if args.json else "; use --json FILE to write it elsewhere"), file=sys.stderr)
@@ -208,10 +208,10 @@ def _run(sol, args, out: str) -> int:
     rep["solution"] = os.path.abspath(args.solution)
     write_json(out, rep)
     if rep.get("interrupted"):
-        print(f"verify: interrupted after the orbit was closed (J = {rep['J']:.12g}, period "
-              f"{rep['period']:.10g}); the shooting result, without the tests, is written to {out}",
-              file=sys.stderr)
-        return 130
+        print(f"verify: {interrupt.name()} after the orbit was closed (J = {rep['J']:.12g}, "
+              f"period {rep['period']:.10g}); the shooting result, without the tests, is written "
+              f"to {out}", file=sys.stderr)
+        return interrupt.exit_code()
     if not ver.converged:
         if rep.get("basis") == "direct":
             print(format_table(rep))

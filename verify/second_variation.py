@@ -19,6 +19,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from transcription import interrupt
 from transcription.mesh import OrbitGrid, PhaseMesh
 from transcription.nlp import PeriodicCollocationNLP
 from .flow import DenseOrbit
@@ -77,12 +78,14 @@ def null_space(A: np.ndarray) -> np.ndarray:
     m, n = A.shape
     if m == 0:
         return np.eye(n)
-    Q, R = np.linalg.qr(A.T, mode="complete")
+    # The factorizations are the longest single calls of a verification (a second at 300
+    # points): in a thread, so that Ctrl-C or SIGTERM stops them within 0.1 s.
+    Q, R = interrupt.call(np.linalg.qr, A.T, mode="complete")
     d = np.abs(np.diag(R))
     if d.size and d.min() > 1e-10 * d.max():
         return Q[:, m:]
     import scipy.linalg as sla       # 0.14 s of imports, paid only for a rank-deficient A
-    Q, R, _ = sla.qr(A.T, mode="full", pivoting=True)
+    Q, R, _ = interrupt.call(sla.qr, A.T, mode="full", pivoting=True)
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > 1e-10 * d[0]))
     return Q[:, rank:]
@@ -100,7 +103,9 @@ def reduced_hessian(nlp: PeriodicCollocationNLP, z, lam_g, lam_x=None) -> dict:
     L = nlp.f + ca.dot(lam, nlp.g)
     fun = ca.Function("second_order", [nlp.z, lam], [ca.hessian(L, nlp.z)[0], ca.jacobian(nlp.g, nlp.z),
                                                      ca.gradient(nlp.f, nlp.z)])
+    interrupt.check()
     H, Jg, gf = fun(z, lam_g)
+    interrupt.check()
     H, Jg, gf = _sparse(H), _sparse(Jg), np.asarray(gf).ravel()
     eq_g, fixed = _active_rows(nlp, z, lam_g, lam_x)
     free = ~fixed
@@ -109,8 +114,9 @@ def reduced_hessian(nlp: PeriodicCollocationNLP, z, lam_g, lam_x=None) -> dict:
     kkt = float(np.max(np.abs((gf + Jg.T @ lam_g + lam_x)[free]), initial=0.0))
     A = Jg[eq_g][:, free].toarray()
     Z = null_space(A)
-    HZ = H[free][:, free] @ Z
-    ev = np.linalg.eigvalsh(Z.T @ HZ) if Z.shape[1] else np.array([np.inf])
+    interrupt.check()
+    HZ = interrupt.call(lambda: Z.T @ (H[free][:, free] @ Z))
+    ev = interrupt.call(np.linalg.eigvalsh, HZ) if Z.shape[1] else np.array([np.inf])
     n = nlp.grid.n
     return {"n_points": int(n), "null_space_dimension": int(Z.shape[1]), "kkt_residual": kkt,
             "active_inequalities": int(np.sum(eq_g & (nlp.lbg < nlp.ubg)) + np.sum(fixed & (nlp.lbx < nlp.ubx))),
@@ -171,14 +177,17 @@ def refined_grid(grid: OrbitGrid) -> OrbitGrid:
     return OrbitGrid(tuple(PhaseMesh(ph.fractions, ph.degrees + 2) for ph in grid.phases))
 
 
-def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = None) -> dict:
+def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = None,
+                              progress=None) -> dict:
     """The reduced-Hessian test of a stored direct solution: re-solved on its own mesh and on
     a finer one, the active constraints taken from each solve.  A single-arc orbit with no
     fixed start has its phase held, as in the run (its sliding is not a zero of curvature)."""
     from transcription.guess import guess_from_solution
     from transcription.run import phase_anchor
+    say = progress or (lambda text: None)
     results, resolves = [], []
     for grid in (sol.grid, refined_grid(sol.grid)):
+        say(f"re-solving the solution on {grid.n} points")
         guess = guess_from_solution(grid, sol, problem)
         nlp = PeriodicCollocationNLP(problem, grid, sol.level_values, bounds,
                                      dict(solver or {}, print_level=0), warm_start=False,
@@ -186,6 +195,7 @@ def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = 
         res = nlp.solve(guess)
         resolves.append({"n_points": int(grid.n), "status": res.status, "J": res.J,
                          "active_bounds": res.active_bounds})
+        say(f"the reduced Hessian on {grid.n} points")
         r = reduced_hessian(nlp, res.z, res.lam_g, res.lam_x)
         r["status"] = res.status
         results.append(r)
