@@ -2,8 +2,9 @@
 
 Exit codes: 0 the family was traced, 1 the start orbit could not be closed (or
 the run failed numerically), 2 bad input (including an output location that
-cannot be written), 130 interrupted.  The members are stored every few members
-while they are traced, so a failure or Ctrl-C keeps what was traced.
+cannot be written), 130 interrupted (143 SIGTERM).  The members are stored every few members
+while they are traced, so a failure, Ctrl-C or SIGTERM keeps what was traced, and the H = J
+crossings verified so far.
 """
 from __future__ import annotations
 
@@ -21,8 +22,11 @@ def _keep_partial(exc, cfg, out, write_family) -> str:
     partial = getattr(exc, "partial", None)
     if not partial:
         return "nothing traced yet, nothing written"
-    write_family(partial, cfg, out)
-    return (f"kept {len(partial.members)} members in {out}/family.npz, family.csv and "
+    with interrupt.finishing():      # storing it re-integrates orbits, through checks
+        write_family(partial, cfg, out)
+    n = len(partial.crossings)
+    crossings = f" and {n} verified H = J crossing{'s' if n != 1 else ''} (crossings/)" if n else ""
+    return (f"kept {len(partial.members)} members{crossings} in {out}: family.npz, family.csv and "
             "summary.json (complete: false)")
 
 
@@ -53,8 +57,9 @@ def _run(cfg, out: str, args) -> int:
         print(f"family: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        print(f"family: interrupted; {_keep_partial(exc, cfg, out, write_family)}", file=sys.stderr)
-        return 130
+        print(f"family: {interrupt.name()}; {_keep_partial(exc, cfg, out, write_family)}",
+              file=sys.stderr)
+        return interrupt.exit_code()
     except (RuntimeError, ValueError, ArithmeticError) as exc:
         interrupt.check()
         # Numerical failure of the start orbit or the branch switch: a message, not a traceback.
@@ -63,9 +68,9 @@ def _run(cfg, out: str, args) -> int:
     try:
         summary = write_family(run, cfg, out)
     except KeyboardInterrupt:
-        print(f"family: interrupted while writing {out}; the files there are the last complete "
-              "ones", file=sys.stderr)
-        return 130
+        print(f"family: {interrupt.name()} while writing {out}; the files there are the last "
+              "complete ones", file=sys.stderr)
+        return interrupt.exit_code()
     _print_summary(summary)
     if cfg.plots and not args.no_plots:
         _figures(summary, out, run.hs.problem)

@@ -236,6 +236,7 @@ def _find_crossings(state: dict, members: list, levels, log) -> None:
     hs, values = state["hs"], state["values"]
     crossings = state["crossings"]
     for i, j in crossing_pairs(members):
+        log(f"locating the H = J crossing between members {i} and {j}")
         shot = locate_crossing(hs, members[i], members[j], values, levels)
         if not shot.success:
             state["failed_crossings"].append({"between_members": [i, j], "message": shot.message})
@@ -243,7 +244,14 @@ def _find_crossings(state: dict, members: list, levels, log) -> None:
             continue
         if any(np.allclose(shot.orbit.y0, c.orbit.y0, rtol=1e-8, atol=1e-10) for c in crossings):
             continue
-        ver = verify_orbit(hs, shot)
+        try:
+            ver = verify_orbit(hs, shot)
+        except KeyboardInterrupt:
+            from transcription import interrupt
+            state["failed_crossings"].append(
+                {"between_members": [i, j], "J": shot.orbit.J, "period": shot.orbit.period,
+                 "message": f"{interrupt.name()} while it was verified (the orbit was closed)"})
+            raise
         label, _, view = member_look(hs, shot.orbit.y0, shot.orbit.durations, values, levels)
         extras = numeric_extras(hs.problem, view)
         crossings.append(Crossing(len(crossings), shot.orbit, ver.report, (i, j), label, extras))

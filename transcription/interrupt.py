@@ -122,8 +122,24 @@ def requested() -> bool:
 
 def check() -> None:
     """Raise KeyboardInterrupt if SIGINT or SIGTERM arrived, wherever it was swallowed."""
-    if _count:
+    if _count and not _finishing:
         raise KeyboardInterrupt
+
+
+_finishing = 0
+
+
+@contextmanager
+def finishing():
+    """check() does nothing inside: for writing what a stopped run keeps, which may go
+    through code with checks (a member's re-integration).  The handler still counts: a
+    third signal raises at once."""
+    global _finishing
+    _finishing += 1
+    try:
+        yield
+    finally:
+        _finishing -= 1
 
 
 def signal_number() -> int:
