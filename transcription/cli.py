@@ -128,6 +128,10 @@ def _run(cfg, out: str, plots: bool) -> int:
     print()
     print(format_summary(summary))
     print(f"written to          {out}: {', '.join(written)}")
+    if interrupt.requested():     # the signal came after the last check: all is written
+        print(f"optimize: {interrupt.name()} after the run finished; {', '.join(written)} "
+              f"written to {out}", file=sys.stderr)
+        return interrupt.exit_code()
     if not stored:
         return 1
     return 0 if summary["status"] == "optimal" else EXIT_QUALIFIED

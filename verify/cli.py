@@ -212,6 +212,10 @@ def _run(sol, args, out: str) -> int:
               f"period {rep['period']:.10g}); the shooting result, without the tests, is written "
               f"to {out}", file=sys.stderr)
         return interrupt.exit_code()
+    if interrupt.requested():     # the signal came after the last check: all is written
+        print(f"verify: {interrupt.name()} after the verification finished; the report is "
+              f"written to {out}", file=sys.stderr)
+        return interrupt.exit_code()
     if not ver.converged:
         if rep.get("basis") == "direct":
             print(format_table(rep))

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from transcription.interrupt import check as check_interrupt
 from .boundary import boundary_conditions
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
@@ -251,6 +252,7 @@ def second_order_tests(hs, shot, grid_points_per_arc) -> dict:
     drp_dH = period_sensitivity(shot)
     cands = candidates(mono.Phi, spec.others, mono.flow[:, None])
     for c in cands:
+        check_interrupt()
         propagate_candidate(c, Phi_grid, r_grid, arc_grid, Phi_end, n=hs.n_x)
     good = [c for c in cands if c.real and c.symmetric and c.bounded]
     real_sym = [c for c in cands if c.real and c.symmetric]
@@ -396,6 +398,7 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
         second = second_order_tests(hs, shot, grid_points_per_arc)
         conditions.update(second["conditions"])
         extra, cands, transition = second["report"], second["candidates"], second["transition"]
+    check_interrupt()
     if direct_check:
         say("the direct second variation on two meshes")
     direct = direct_second_variation(hs, orbit, fixed_period=not free_period, dense=dense) \
