@@ -143,6 +143,9 @@ def start_cluster(workers: int, scheduler: str | None):
     # contention, 2-5 % of a point here); a sweep does not need it.
     dask.config.set({"distributed.worker.profile.enabled": False,
                      "distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []})
+    # The client's own account of a lost scheduler is a traceback-like log; the sweep says
+    # it in one line (SchedulerLost).
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
     if scheduler:
         client = Client(scheduler, timeout="20s")
         return client, None, f"Dask scheduler {scheduler}"
@@ -216,6 +219,12 @@ def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll:
             except TimeoutError:           # nothing finished within `poll`: look for Ctrl-C again
                 workers = _watch_workers(run, client, workers)
                 continue
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as exc:   # the futures cancelled with the client (CancelledError)
+                if client.status != "running":
+                    raise SchedulerLost(f"the client is {client.status}: {type(exc).__name__}") from None
+                raise
             for f in done:
                 if f.status == "cancelled" and client.status != "running":
                     raise SchedulerLost(f"the connection closed ({client.status})")

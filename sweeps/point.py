@@ -32,25 +32,31 @@ def _log_attempt(point_id: str) -> None:
     worker.log_event("sweep-attempt", {"point": point_id, "worker": worker.address, "pid": os.getpid()})
 
 
-def _parse(data: dict, source: str, base_dir: str, warm_path: str | None = None):
+def _parse(data: dict, source: str, base_dir: str, warm=None):
+    """The point's run config; warm = (path, levels) of a warm start: its arcs replace
+    `phases: auto` (the structure is the parent's, found already)."""
     from transcription.config import parse_config
-    if warm_path is not None:
-        data = dict(data, guess=dict(data.get("guess") or {}, **{"from": warm_path}))
+    if warm is not None:
+        path, levels = warm
+        data = dict(data, guess=dict(data.get("guess") or {}, **{"from": path}))
+        if data.get("phases") == "auto":
+            data["phases"] = list(levels)
+            data.pop("structure", None)
     return parse_config(data, source, base_dir)
 
 
 def _readable_warm_start(warm: bytes, tmp: str) -> tuple:
-    """(path of the warm start, "") or (None, why it cannot be read): an unreadable parent
-    means a cold start, not a failed point."""
+    """((path, levels) of the warm start, "") or (None, why it cannot be read): an
+    unreadable parent means a cold start, not a failed point."""
     from transcription.solution import SolutionFileError, load_solution
     path = os.path.join(tmp, "warm_start.npz")
     with open(path, "wb") as fh:
         fh.write(warm)
     try:
-        load_solution(path)
+        stored = load_solution(path)
     except SolutionFileError as exc:
         return None, str(exc).split(": ", 1)[-1]
-    return path, ""
+    return (path, stored.levels), ""
 
 
 def failed_result(point_id: str, values: dict, message: str = "", failure: str = "infrastructure") -> dict:
@@ -94,15 +100,14 @@ def run_point(task: dict, parent: dict | None = None) -> dict:
 
 
 def _failure_kind(exc: Exception) -> str:
-    """A bad value of the swept parameter (a problem that does not build, a config that
-    does not check) is the problem's own; anything else may pass on a rerun."""
-    from problems import ProblemError
-    from transcription.checks import ConfigError
-    return "problem" if isinstance(exc, (ProblemError, ConfigError)) else "infrastructure"
+    """A failure of the machine (memory, disk, network) may pass on a rerun; any other is
+    the problem's own at these values (the numerics are deterministic) and is kept."""
+    return "infrastructure" if isinstance(exc, (OSError, MemoryError)) else "problem"
 
 
 def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
     from transcription import optimize
+    from transcription.checks import ConfigError
     data = apply_overrides(task["data"], task["values"], task["base_bounds"])
     source = f"{task['source']} (point {task['id']})"
     cold = _parse(data, source, task["base_dir"])
@@ -112,10 +117,15 @@ def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
     warm = warm if warm is not None else task.get("base_solution")
     res, note = None, ""
     if warm is not None:
-        path, why = _readable_warm_start(warm, tmp)
-        if path is not None:
-            res = optimize(_parse(data, source, task["base_dir"], path))
-            out["warm_start"] = warm_from
+        start, why = _readable_warm_start(warm, tmp)
+        if start is not None:
+            try:
+                warm_cfg = _parse(data, source, task["base_dir"], start)
+            except ConfigError as exc:     # e.g. the parent's arcs do not fit this config
+                note = f"cold (the solution of {warm_from} is no start here: {exc})"
+            else:
+                res = optimize(warm_cfg)
+                out["warm_start"] = warm_from
         else:
             note = f"cold (the solution of {warm_from} is unreadable: {why})"
     if res is None or res.summary["status"] not in SOLVED:
