@@ -216,11 +216,17 @@ def test_a_new_problem_file_runs_optimize_verify_and_family(tmp_path):
     assert summary["label"] == "peak_altitude_mach" and summary["members"] == 11
     best = [c for c in summary["crossings"] if c["verdict"] == "locally_minimizing"]
     assert len(best) == 1 and best[0]["J"] == pytest.approx(rep["J"], rel=1e-12)
-    # The file changes after the run: its solutions are refused, not verified against
-    # other physics.
+    # The file changes after the run: the solution is verified against the physics it was
+    # computed with (the source stored in it), never against the new file, and says so;
+    # the changed file named with --problem is refused.
     (tmp_path / "my_vehicle.py").write_text(src.replace('"k": 0.02', '"k": 0.03'))
     p = _run(["verify.cli", str(sol)], tmp_path)
-    assert p.returncode == 2 and "has changed" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert p.returncode == 0, p.stderr
+    assert "has changed since" in p.stdout and "verdict: locally_minimizing" in p.stdout
+    again = json.loads((sol.parent / "verification.json").read_text())
+    assert again["J"] == pytest.approx(rep["J"], rel=1e-13)
+    p = _run(["verify.cli", str(sol), "--problem", str(tmp_path / "my_vehicle.py")], tmp_path)
+    assert p.returncode == 2 and "sha256" in p.stderr and len(p.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("body,words", [

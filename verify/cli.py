@@ -188,6 +188,20 @@ def add_problem_arguments(parser) -> None:
                              "problem file never run on this machine)")
 
 
+def source_note(sol) -> str:
+    """A word when the problem file a solution names is no longer the code stored in it."""
+    from problems.sources import read_source, source_sha256
+    path, sha = sol.problem.get("file"), sol.problem.get("sha256")
+    if not path or not sha or not os.path.isfile(path):
+        return ""
+    try:
+        now = source_sha256(read_source(path))
+    except (OSError, ValueError):
+        return ""
+    return "" if now == sha else (f"the problem file {path} has changed since this solution was "
+                                  "computed; it is verified with the source stored in it")
+
+
 def _run(sol, args, out: str) -> int:
     from problems import ProblemIdentityError
     from transcription.analysis import problem_of
@@ -197,6 +211,9 @@ def _run(sol, args, out: str) -> int:
     except (ProblemIdentityError, SolutionFileError) as exc:
         print(f"verify: error: {exc}", file=sys.stderr)
         return 2
+    note = source_note(sol)
+    if note:
+        print(f"note: {note}")
     try:
         ver = verify_solution(sol, nodes=args.nodes, period=args.period, progress=Progress(),
                               problem=problem)
