@@ -69,12 +69,13 @@ def reference(tmp_path_factory):
 class Cluster:
     """A real scheduler and workers, each a process started here."""
 
-    def __init__(self, tmp_path):
-        self.tmp, self.procs = tmp_path, []
+    def __init__(self, tmp_path, tls: tuple = ()):
+        self.tmp, self.procs, self.tls = tmp_path, [], list(tls)
         sched_file = tmp_path / "scheduler.json"
         self.env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
         self.scheduler = self._start([dask_exe(), "scheduler", "--scheduler-file", str(sched_file),
-                                      "--host", "127.0.0.1", "--port", "0", "--no-dashboard"])
+                                      "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                      *(["--protocol", "tls"] + self.tls if tls else [])])
         assert wait_for(lambda: sched_file.exists() and sched_file.stat().st_size > 0)
         self.address = json.loads(sched_file.read_text())["address"]
 
@@ -87,7 +88,7 @@ class Cluster:
 
     def worker(self, *extra, namespace_setup: str = ""):
         """A worker; with namespace_setup, inside its own mount namespace after those mounts."""
-        cmd = [dask_exe(), "worker", self.address, "--nthreads", "1", "--no-dashboard", *extra]
+        cmd = [dask_exe(), "worker", self.address, "--nthreads", "1", "--no-dashboard", *self.tls, *extra]
         if namespace_setup:
             script = f"{namespace_setup} && exec {' '.join(cmd)}"
             cmd = ["unshare", "-m", "--propagation", "private", "sh", "-c", script]
@@ -96,9 +97,10 @@ class Cluster:
         return self._start(cmd, cwd=worker_dir)
 
     def wait_workers(self, n):
-        from distributed import Client
-        with Client(self.address, timeout="20s") as c:
-            c.wait_for_workers(n, timeout=60)
+        code = ("import sys\nfrom distributed import Client\n"
+                "with Client(sys.argv[1], timeout='20s') as c:\n    c.wait_for_workers(int(sys.argv[2]), timeout=60)")
+        subprocess.run([sys.executable, "-c", code, self.address, str(n)], env=self.env, check=True,
+                       capture_output=True, timeout=120)
 
     def close(self):
         for p in self.procs:
@@ -434,3 +436,45 @@ def test_sigterm_stops_a_sweep_keeping_its_finished_points(tmp_path):
     assert "Traceback" not in err and len(err.splitlines()) == 1 and "SIGTERM" in err, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and 1 <= summary["finished"] < 6
+
+
+@pytest.mark.slow
+def test_the_readmes_tls_cluster_runs_a_sweep_and_refuses_strangers(reference, tmp_path):
+    """The README's remote cluster: a scheduler bound to one interface, TLS with certificates
+    from files for the scheduler, the workers and the sweep (Dask's config by environment)."""
+    from distributed.security import Security
+    pair = Security.temporary()                 # a self-signed certificate: its own CA
+    (tmp_path / "ca.pem").write_text(pair.tls_ca_file)
+    (tmp_path / "cert.pem").write_text(pair.tls_scheduler_cert)
+    (tmp_path / "key.pem").write_text(pair.tls_scheduler_key)
+    tls = ["--tls-ca-file", str(tmp_path / "ca.pem"), "--tls-cert", str(tmp_path / "cert.pem"),
+           "--tls-key", str(tmp_path / "key.pem")]
+    c = Cluster(tmp_path, tls=tls)
+    try:
+        assert c.address.startswith("tls://127.0.0.1:")
+        c.worker()
+        env = dict(os.environ, DASK_DISTRIBUTED__COMM__TLS__CA_FILE=str(tmp_path / "ca.pem"),
+                   DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT=str(tmp_path / "cert.pem"),
+                   DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY=str(tmp_path / "key.pem"),
+                   DASK_DISTRIBUTED__COMM__REQUIRE_ENCRYPTION="true")
+        c.env = env
+        c.wait_workers(1)
+        assert not _accepts_a_stranger(c.address)
+        cfg = user_folder(tmp_path)
+        proc = sweep([cfg, "--scheduler", c.address, "--out", tmp_path / "out"], tmp_path, env=env)
+        assert proc.returncode == 0, proc.stderr
+        assert numbers(tmp_path / "out") == reference
+    finally:
+        c.close()
+
+
+def test_a_point_listed_twice_is_bad_input(tmp_path):
+    cfg = user_folder(tmp_path)
+    data = yaml.safe_load(cfg.read_text())
+    del data["grid"]
+    data["points"] = [{"zeta": 0.08}, {"zeta": 0.1}, {"zeta": 0.08}]
+    cfg.write_text(yaml.safe_dump(data))
+    proc = sweep([cfg, "--out", tmp_path / "out"], tmp_path)
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert len(err.splitlines()) == 1 and "points[2]" in err and "repeats point 0" in err, err
