@@ -13,9 +13,9 @@ CROSSING_MARKERS = "osD^v<>p"
 
 
 def read_family(family_npz: str, summary_json: str) -> tuple:
-    import numpy as np
-    with np.load(family_npz, allow_pickle=False) as z:
-        d = {k: z[k] for k in z.files}
+    from transcription.npzfile import CheckedNpz
+    with CheckedNpz(family_npz) as z:          # headers checked first: bounded, passive data
+        d = {k: z.get(k) for k in z.names()}
     with open(summary_json) as fh:
         return d, json.load(fh)
 

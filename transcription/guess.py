@@ -122,9 +122,18 @@ def initial_guess(cfg: RunConfig, grid: OrbitGrid, levels: list) -> tuple:
         if stored.levels != levels:
             raise ConfigError(cfg.path, "guess.from", f"a solution with the arcs {levels}",
                               stored.levels)
-        return guess_from_solution(grid, stored, cfg.problem), "stored solution", 0.5
+        return guess_from_solution(grid, stored, cfg.problem), _stored_guess_name(stored, pr), 0.5
     guess, fraction = build_guess(cfg, grid, levels, merged_bounds(cfg))
     return guess, "problem guess" if cfg.problem.guess_hook else "generic guess", fraction
+
+
+def _stored_guess_name(stored: OrbitSolution, problem) -> str:
+    """What the guess came from, saying when the stored solution is of another version of the
+    problem's code (a guess only: harmless, but worth a word)."""
+    from problems import identity
+    now, then = identity(problem), stored.problem
+    same = all(now.get(k) == then.get(k) for k in ("builtin", "options", "sha256"))
+    return "stored solution" if same else "stored solution (of another version of the problem's code)"
 
 
 def merged_bounds(cfg: RunConfig) -> dict:
