@@ -343,7 +343,7 @@ if __name__ == "__main__":
 
 # -- 2 and 3. a sweep folder keyed by everything; retries and cold starts ------------------------
 
-def test_a_changed_base_config_is_refused_until_restart(reference, tmp_path):
+def test_a_changed_base_config_is_refused_until_restart(tmp_path):
     cfg = user_folder(tmp_path, zetas=[0.08])
     out = tmp_path / "out"
     assert sweep([cfg, "--workers", "1", "--out", out], tmp_path).returncode == 0
