@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from .conftest import ROOT
+from .test_sweep import _wait_for
 
 BIN = os.path.dirname(sys.executable)
 ZETAS = [0.06, 0.08, 0.10]
@@ -121,12 +122,7 @@ def cluster(tmp_path):
 
 
 def wait_for(predicate, timeout=60.0):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if predicate():
-            return True
-        time.sleep(0.1)
-    return False
+    return _wait_for(predicate, timeout)
 
 
 def can_unshare() -> bool:
