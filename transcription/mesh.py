@@ -60,6 +60,19 @@ class PhaseMesh:
         return np.concatenate([[0.0], np.cumsum(self.fractions)])
 
 
+def _summed_triplets(rows, cols, vals, n: int) -> tuple:
+    """Triplets sorted by (row, col) with duplicates summed (n == 1 aliases a segment's end
+    onto its start) and exact zeros dropped."""
+    key = rows.astype(np.int64) * n + cols
+    order = np.argsort(key, kind="stable")
+    key, vals = key[order], vals[order]
+    first = np.r_[True, key[1:] != key[:-1]]
+    summed = np.add.reduceat(vals, np.flatnonzero(first))
+    key = key[first]
+    keep = summed != 0.0
+    return key[keep] // n, key[keep] % n, summed[keep]
+
+
 @dataclass(frozen=True)
 class OrbitGrid:
     """Nodes, weights and the cyclic differentiation matrix of a whole orbit.
@@ -77,11 +90,12 @@ class OrbitGrid:
         LGR weight of each point on its segment's reference interval [-1, 1].
     phase_position : ndarray, shape (n,)
         Position of each point within its phase, in [0, 1).
-    D : ndarray, shape (n, n)
-        (D @ X)[k] is dX/dtau at point k of its segment, using the state
-        points of that segment and the first point of the next one (cyclic).
-        Dense here (n is a few hundred); D_triplets holds its nonzeros, from which
-        the NLP builds a CasADi sparse matrix (scipy.sparse would cost 0.1 s to import).
+    D_triplets : (rows, cols, values)
+        The nonzeros of the cyclic differentiation matrix D (the property D gives it
+        dense): (D @ X)[k] is dX/dtau at point k of its segment, using the state points
+        of that segment and the first point of the next one (cyclic).  Their number is
+        linear in n; the NLP builds a CasADi sparse matrix from them (scipy.sparse would
+        cost 0.1 s to import).
     wrap : ndarray, shape (n,)
         The part of column 0 of D that multiplies the orbit's end point (the last
         segment's +1 point, identified with point 0 for a periodic state); a state
@@ -95,52 +109,50 @@ class OrbitGrid:
     weights: np.ndarray = field(init=False)
     phase_position: np.ndarray = field(init=False)
     segment_index: np.ndarray = field(init=False)
-    D: np.ndarray = field(init=False)
     D_triplets: tuple = field(init=False)
     wrap: np.ndarray = field(init=False)
 
     def __post_init__(self):
         if len(self.phases) == 0:
             raise ValueError("an orbit needs at least one phase")
-        phase_index, seg_frac, weights, position, seg_index = [], [], [], [], []
+        degrees = np.concatenate([np.asarray(ph.degrees, int) for ph in self.phases])
+        fractions = np.concatenate([np.asarray(ph.fractions, float) for ph in self.phases])
+        starts = np.concatenate([ph.boundaries[:-1] for ph in self.phases])
+        seg_phase = np.concatenate([np.full(len(ph.degrees), p) for p, ph in enumerate(self.phases)])
+        k0 = np.concatenate([[0], np.cumsum(degrees)[:-1]])
+        n = int(degrees.sum())
+        seg_of_point = np.repeat(np.arange(degrees.size), degrees)
+        local = np.arange(n) - k0[seg_of_point]             # the point's index in its segment
+        tau, w = np.empty(n), np.empty(n)
         rows, cols, vals = [], [], []
-        n = sum(ph.n_points for ph in self.phases)
+        for N in np.unique(degrees):                       # one vectorized pass per degree
+            at = degrees == N
+            pts = at[seg_of_point]
+            t_N, w_N = lgr_nodes(int(N))
+            tau[pts], w[pts] = np.asarray(t_N)[local[pts]], np.asarray(w_N)[local[pts]]
+            i, j = np.meshgrid(np.arange(N), np.arange(N + 1), indexing="ij")
+            base = k0[at][:, None]
+            rows.append((base + i.ravel()).ravel())
+            cols.append((base + j.ravel()).ravel())
+            vals.append(np.tile(lgr_differentiation_matrix(int(N)).ravel(), int(at.sum())))
+        rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
         wrap = np.zeros(n)
-        k0 = 0
-        seg_counter = 0
-        for p, ph in enumerate(self.phases):
-            bounds = ph.boundaries
-            for s, (frac, N) in enumerate(zip(ph.fractions, ph.degrees)):
-                tau, w = lgr_nodes(int(N))
-                Dseg = lgr_differentiation_matrix(int(N))
-                cols_seg = [(k0 + j) % n for j in range(N + 1)]
-                for i in range(N):
-                    for j in range(N + 1):
-                        rows.append(k0 + i)
-                        cols.append(cols_seg[j])
-                        vals.append(Dseg[i, j])
-                    if k0 + N == n:
-                        wrap[k0 + i] = Dseg[i, N]
-                phase_index += [p] * N
-                seg_frac += [frac] * N
-                weights += list(w)
-                position += list(bounds[s] + frac * (tau + 1.0) / 2.0)
-                seg_index += [seg_counter] * N
-                seg_counter += 1
-                k0 += N
-        # n == 1 would alias a segment's end onto its start; duplicates are summed.
-        D = np.zeros((n, n))
-        np.add.at(D, (np.asarray(rows), np.asarray(cols)), np.asarray(vals))
-        nz = np.nonzero(D)
-        object.__setattr__(self, "n", n)
-        object.__setattr__(self, "phase_index", np.asarray(phase_index))
-        object.__setattr__(self, "segment_fraction", np.asarray(seg_frac))
-        object.__setattr__(self, "weights", np.asarray(weights))
-        object.__setattr__(self, "phase_position", np.asarray(position))
-        object.__setattr__(self, "segment_index", np.asarray(seg_index))
-        object.__setattr__(self, "D", D)
-        object.__setattr__(self, "D_triplets", (nz[0], nz[1], D[nz]))
-        object.__setattr__(self, "wrap", wrap)
+        wrap[rows[cols == n]] = vals[cols == n]    # the last segment's +1 point: the orbit's end
+        frac = fractions[seg_of_point]
+        for name, value in (("n", n), ("phase_index", seg_phase[seg_of_point]), ("segment_fraction", frac),
+                            ("weights", w), ("phase_position", starts[seg_of_point] + frac * (tau + 1.0) / 2.0),
+                            ("segment_index", seg_of_point), ("wrap", wrap),
+                            ("D_triplets", _summed_triplets(rows, cols % n, vals, n))):
+            object.__setattr__(self, name, value)
+
+    @property
+    def D(self) -> np.ndarray:
+        """The differentiation matrix, dense, shape (n, n): for tests and small grids only (the
+        NLP uses D_triplets, whose size is linear in n)."""
+        rows, cols, vals = self.D_triplets
+        D = np.zeros((self.n, self.n))
+        D[rows, cols] = vals
+        return D
 
     @property
     def n_phases(self) -> int:
