@@ -51,6 +51,9 @@ class SweepRun:
     def checked(self, result: dict) -> dict:
         """The result, or a failed one if it was computed with another problem than the one
         this process builds for its values (a worker with other code or another file)."""
+        if (result.get("verification") or {}).get("interrupted"):
+            return dict(failed_result(result["id"], result["values"], "its verification was "
+                                      "interrupted"), seconds=result.get("seconds"))
         got = result.get("identity")
         if got is None:
             return result

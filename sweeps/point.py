@@ -144,6 +144,9 @@ def _verify(out: dict, solution) -> None:
     from verify import verify_solution
     try:
         ver = verify_solution(solution)
+        if ver.report.get("interrupted"):
+            # The tests were cut by a signal: the point is not finished (a rerun verifies it).
+            raise KeyboardInterrupt
         out["verification"] = ver.to_dict()
     except Exception as exc:
         from transcription import interrupt

@@ -154,6 +154,9 @@ def _states_key(path):
     ("an object array", {"J": np.array([None], dtype=object)}, "dtype"),
     ("no n_phases", {"n_phases": None}, "n_phases"),
     ("a million phases", {"n_phases": np.array(10 ** 6)}, "n_phases"),
+    ("a NaN among the states", "nan_state", "not a finite number"),
+    ("a negative phase duration", "negative_duration", "must be positive"),
+    ("integers where floats belong", "int_states", "expected floats"),
 ])
 def test_malformed_solutions_are_one_line_and_exit_2(oscillator, tmp_path, name, change, words):
     tmp, src = oscillator
@@ -172,6 +175,16 @@ def test_malformed_solutions_are_one_line_and_exit_2(oscillator, tmp_path, name,
         for p in range(int(arrays["n_phases"])):
             c = arrays[f"phase{p}_controls"]
             arrays[f"phase{p}_controls"] = np.vstack([c, np.zeros((1, c.shape[1]))])
+        np.savez(dst, **arrays)
+    elif change in ("nan_state", "negative_duration", "int_states"):
+        with np.load(src) as z:
+            arrays = {k: z[k] for k in z.files}
+        if change == "nan_state":
+            arrays["phase0_states"][0, 3] = np.nan
+        elif change == "negative_duration":
+            arrays["phase_durations"] = -arrays["phase_durations"]
+        else:
+            arrays["phase0_states"] = np.round(arrays["phase0_states"]).astype(int)
         np.savez(dst, **arrays)
     elif change == "lying_header":
         _crafted_header(src, dst, "phase0_states", (10 ** 6, 10 ** 6))
@@ -227,3 +240,13 @@ def test_a_huge_deflated_array_is_refused_without_reading_it(oscillator, tmp_pat
     assert proc.returncode == 2, proc.stderr
     assert "MiB" in one_line(proc)
     assert int(proc.stdout.split()[-1]) < 600_000          # kB: the 1.2 GB were never allocated
+
+
+def test_a_stored_J_that_is_not_its_orbits_is_said(oscillator, tmp_path):
+    tmp, src = oscillator
+    dst = _rewrite(src, tmp_path / "j.npz", {"J": np.array(5.0)})
+    proc = run(["verify", dst], tmp / "home_trust", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "WARNING: the solution's stored J = 5 is not its orbit's J" in proc.stdout
+    proc = run(["verify", src], tmp / "home_trust", tmp_path)
+    assert "WARNING" not in proc.stdout

@@ -474,3 +474,26 @@ def test_a_point_listed_twice_is_bad_input(tmp_path):
     assert proc.returncode == 2
     err = proc.stderr.strip()
     assert len(err.splitlines()) == 1 and "points[2]" in err and "repeats point 0" in err, err
+
+
+def test_a_point_whose_verification_was_interrupted_is_not_finished(tmp_path, monkeypatch):
+    """A signal that cuts a point's tests after its orbit was closed leaves the point to be
+    done again, not an 'inconclusive' verdict kept as finished."""
+    import verify
+    from sweeps.config import load_sweep_config
+    from sweeps.engine import SweepRun
+    from sweeps.point import run_point
+    from verify.api import Verification
+    cfg = load_sweep_config(str(user_folder(tmp_path, zetas=[0.08])))
+    cut = Verification(True, "closed", None, {"interrupted": True, "verdict": "inconclusive"})
+    monkeypatch.setattr(verify, "verify_solution", lambda sol: cut)
+    task = {"id": "p1", "values": {"zeta": 0.08}, "data": cfg.base_data, "base_bounds": {},
+            "source": cfg.path, "base_dir": cfg.base_dir, "verify": True, "base_solution": None,
+            "problem_sources": cfg.problem_sources}
+    with pytest.raises(KeyboardInterrupt):
+        run_point(task)
+    # And a result that arrives so (from a worker) is recorded as a failure a rerun redoes.
+    run = SweepRun(cfg, str(tmp_path / "out"), [])
+    got = run.checked({"id": "p1", "values": {"zeta": 0.08}, "status": "optimal",
+                       "verification": {"interrupted": True}, "identity": None})
+    assert got["status"] == "error" and got["failure"] == "infrastructure"

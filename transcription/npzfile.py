@@ -104,8 +104,9 @@ class CheckedNpz:
         if shape is not None and got != tuple(shape):
             raise NpzError(f"key {name!r} has shape {got}, expected {tuple(shape)}")
         if dtype.kind not in kinds:
+            wanted = list(dict.fromkeys(_kind_name(k) for k in kinds))
             raise NpzError(f"key {name!r} holds {_kind_name(dtype.kind)}, expected "
-                           f"{' or '.join(_kind_name(k) for k in kinds)}")
+                           f"{' or '.join(wanted)}")
         try:
             return self._z[name]
         except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:

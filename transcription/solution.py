@@ -260,9 +260,10 @@ def _solution_from(z: CheckedNpz, path: str) -> OrbitSolution:
     if len(n_open) != 1 or n_open[0] > X.shape[0]:
         raise SolutionFileError(f"{path}: key 'X_end' must be 1-D with at most one value per state")
     design = _json_text(z, "design_json", path)
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in design.values()):
-        raise SolutionFileError(f"{path}: key 'design_json' must map names to numbers")
-    return OrbitSolution(
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+               for v in design.values()):
+        raise SolutionFileError(f"{path}: key 'design_json' must map names to finite numbers")
+    sol = OrbitSolution(
         problem=_json_text(z, "problem_json", path),
         levels=[str(s) for s in z.get("levels", (P,), "U")],
         level_values=np.asarray(z.get("level_values", (P,), "fiu"), float),
@@ -273,3 +274,17 @@ def _solution_from(z: CheckedNpz, path: str) -> OrbitSolution:
         stats=_json_text(z, "stats_json", path), config_text=z.text("config_yaml"),
         along=along,
     )
+    _check_values(sol, path)
+    return sol
+
+
+def _check_values(sol: OrbitSolution, path: str) -> None:
+    """Finite numbers where the orbit is, and positive phase durations."""
+    for name, a in (("states", sol.X), ("controls", sol.U), ("costates", sol.lam),
+                    ("phase_durations", sol.durations), ("level_values", sol.level_values),
+                    ("X_end", sol.X_end), ("J", np.asarray(sol.J))):
+        if not np.all(np.isfinite(a)):
+            raise SolutionFileError(f"{path}: its {name} hold a value that is not a finite number")
+    if np.any(sol.durations <= 0):
+        raise SolutionFileError(f"{path}: key 'phase_durations' must be positive, got "
+                                f"{[float(v) for v in sol.durations]}")

@@ -266,6 +266,11 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
 def _compare(hs, sol, shot, ver) -> None:
     rep = ver.report
     d = rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
+    if d["J"] > 1e-6:
+        # The stored J is not the J of the stored orbit (an edited or damaged file).
+        rep.setdefault("warnings", []).append(
+            f"the solution's stored J = {sol.J:.12g} is not its orbit's J = {rep['J']:.12g} "
+            f"(relative difference {d['J']:.2e})")
     if d["states"] > 1e-3 or d["costates"] > 1e-1:
         # Shooting may converge to another extremal than the one stored; say so.
         rep.setdefault("warnings", []).append(

@@ -192,8 +192,11 @@ def source_note(sol) -> str:
     """A word when the problem file a solution names is no longer the code stored in it."""
     from problems.sources import read_source, source_sha256
     path, sha = sol.problem.get("file"), sol.problem.get("sha256")
-    if not path or not sha or not os.path.isfile(path):
+    if not path or not sha:
         return ""
+    if not os.path.isfile(path):
+        return (f"the problem file {path} is not there any more; the solution is verified with "
+                "the source stored in it")
     try:
         now = source_sha256(read_source(path))
     except (OSError, ValueError):
@@ -211,7 +214,7 @@ def _run(sol, args, out: str) -> int:
     except (ProblemIdentityError, SolutionFileError) as exc:
         print(f"verify: error: {exc}", file=sys.stderr)
         return 2
-    note = source_note(sol)
+    note = "" if args.problem else source_note(sol)
     if note:
         print(f"note: {note}")
     try:
