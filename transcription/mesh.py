@@ -233,24 +233,34 @@ def _piecewise_interpolate(grid: OrbitGrid, values, durations, r_query, collocat
     starts = np.concatenate([[0.0], np.cumsum(durations)])
     out = np.full((values.shape[0], r_query.size), np.nan)
     done = np.zeros(r_query.size, dtype=bool)
-    for p, k0, N, frac, start in grid.segments():
-        a = starts[p] + start * durations[p]
-        b = a + frac * durations[p]
-        if k0 + N == grid.n:
-            b = period          # the last segment ends at the period exactly (no round-off gap)
-        mask = (~done) & (r_query >= a) & (r_query <= b)
-        if not np.any(mask):
+    segs = list(grid.segments())
+    a = np.array([starts[p] + start * durations[p] for p, _, _, _, start in segs])
+    b = a + np.array([frac * durations[p] for p, _, _, frac, _ in segs])
+    b[-1] = period              # the last segment ends at the period exactly (no round-off gap)
+    # Each query in the first segment that holds it: the first whose end is not before it
+    # (one search, not a pass over every query per segment).
+    which = np.minimum(np.searchsorted(b, r_query, side="left"), len(segs) - 1)
+    held = (a[which] <= r_query) & (r_query <= b[which])
+    order = np.argsort(which, kind="stable")
+    cuts = np.flatnonzero(np.diff(which[order])) + 1
+    for group in np.split(order, cuts):
+        if group.size == 0:
             continue
-        tau = 2.0 * (r_query[mask] - a) / (b - a) - 1.0
+        k = int(which[group[0]])
+        group = group[held[group]]
+        if group.size == 0:
+            continue
+        _, k0, N, _, _ = segs[k]
+        tau = 2.0 * (r_query[group] - a[k]) / (b[k] - a[k]) - 1.0
         if collocated:
-            out[:, mask] = values[:, k0:k0 + N] @ interpolation_matrix(lgr_nodes(N)[0], tau).T
+            out[:, group] = values[:, k0:k0 + N] @ interpolation_matrix(lgr_nodes(N)[0], tau).T
         else:
             pts = values[:, [(k0 + j) % grid.n for j in range(N + 1)]]
             if end is not None and k0 + N == grid.n:
                 pts = pts.copy()
                 pts[:, -1] = end
-            out[:, mask] = pts @ interpolation_matrix(state_points(N), tau).T
-        done |= mask
+            out[:, group] = pts @ interpolation_matrix(state_points(N), tau).T
+        done[group] = True
     if not np.all(done):
         raise ValueError(f"interpolation outside the orbit at ranges {r_query[~done][:3]}")
     return out
