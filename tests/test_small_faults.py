@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import yaml
@@ -288,3 +289,43 @@ def test_an_unknown_segment_error_splits_the_segment():
     phases, changed = refine(grid, [float("inf"), 1e-9], RefinementSettings())
     assert changed and list(phases[0].degrees) == [3] * 5 + [4]
     assert np.isclose(phases[0].fractions.sum(), 1.0)
+
+
+def test_a_mesh_that_cannot_fit_in_memory_is_bad_input_before_any_work(tmp_path):
+    """segments: 2000000 used to ask for a dense n x n matrix (a MemoryError traceback); now the
+    run's memory is linear in the points and estimated from the config: one line, exit 2."""
+    data = yaml.safe_load(open(os.path.join(ROOT, "configs", "pumped_oscillator.yaml")))
+    data["mesh"] = {"segments": 2_000_000, "degree": 8}
+    data["problem"]["file"] = os.path.join(ROOT, "configs", "problems", "pumped_oscillator.py")
+    cfg = tmp_path / "huge.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-m", "transcription.cli", str(cfg), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert str(cfg) in err and "key 'mesh'" in err and "GiB" in err, err
+    assert time.time() - t0 < 20
+
+
+@pytest.mark.slow
+def test_the_memory_estimate_bounds_a_real_run(tmp_path):
+    """The estimate is an upper bound of the peak memory of a run (flat cruise, 2 x 256
+    segments of degree 4, measured in a child process)."""
+    from problems import build_problem, ProblemSpec
+    from transcription.config import nlp_memory_estimate
+    data = yaml.safe_load(open(os.path.join(ROOT, "configs", "flat_earth.yaml")))
+    data["mesh"] = {"segments": 256, "degree": 4}
+    cfg = tmp_path / "big.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    code = ("import resource, sys\nfrom transcription.cli import main\n"
+            "rc = main([sys.argv[1], '--no-plots', '--quiet', '--out', sys.argv[2]])\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\nsys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code, str(cfg), str(tmp_path / "o")], capture_output=True,
+                          text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    peak = int(proc.stdout.split()[-1]) * 1024
+    problem = build_problem(ProblemSpec(builtin="cruise", options={"earth": "flat"}))
+    estimate = nlp_memory_estimate(problem, 2 * 256 * 4)
+    assert peak < estimate < 4 * peak, (peak, estimate)

@@ -388,6 +388,7 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
                           "switched symbol only)", "auto")
     structure = _structure(src, data, auto)
     phases = _phases(src, data, problem, segs, deg)
+    _check_size(src, problem, phases, structure if auto else None, segs, deg)
     guess = _guess(src, data, problem, base_dir, len(phases) if phases else 1)
     if auto and guess.source:
         raise ConfigError(src, "guess.from", "no stored solution with phases: auto "
@@ -399,6 +400,38 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
                      plots=plots, auto_structure=auto, structure=structure, mesh_segments=segs,
                      mesh_degree=deg, refinement=refinement, scaling=_scaling(src, data, problem),
                      data=data)
+
+
+# Peak memory per NLP point and per (n_x + n_u + 2)^2: the flat cruise (n_x + n_u = 6) at
+# 2 x 512 and 2 x 1024 segments of degree 4 peaks at 156 and 244 MB, 22 kB a point,
+# 340 B per unit; taken at twice that, above a base of 100 MB (the interpreter, CasADi).
+BYTES_PER_POINT_UNIT = 700
+BASE_BYTES = 100e6
+
+
+def nlp_memory_estimate(problem, n_points: int) -> float:
+    """Bytes a run of `n_points` collocation points will need at its peak (Jacobian,
+    Hessian and factorization, all linear in the points)."""
+    return BASE_BYTES + BYTES_PER_POINT_UNIT * n_points * (problem.n_x + problem.n_u + 2) ** 2
+
+
+def machine_memory() -> float:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return float("inf")
+
+
+def _check_size(src, problem, phases, structure, segs: int, deg: int) -> None:
+    """A mesh that cannot fit in this machine's memory is bad input, said before any work."""
+    n = sum(ph.segments * ph.degree for ph in phases) if phases else 0
+    if structure is not None:      # the arcs found get mesh.segments each: one arc at least
+        n = max(n, structure.segments * structure.degree, segs * deg)
+    need, have = nlp_memory_estimate(problem, n), machine_memory()
+    if need > have:
+        raise ConfigError(src, "mesh", f"a mesh that fits in this machine's {have / 2**30:.1f} GiB: "
+                          f"{n} collocation points need about {need / 2**30:.0f} GiB (segments "
+                          f"{segs}, degree {deg})", show_got=False)
 
 
 def load_config(path: str) -> RunConfig:
