@@ -77,24 +77,12 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
     from problems import ProblemIdentityError, rebuild
     from .bifurcation import locate_period_doubling, switch_to_two_period
     path = cfg.period_doubling
-    from transcription.npzfile import CheckedNpz
+    fam, ident, events = _read_family_file(cfg, path)
     try:
-        with CheckedNpz(path) as z:     # headers checked first: bounded, passive data
-            fam = {k: z.get(k) for k in z.names()}
-    except (OSError, ValueError) as exc:
-        raise ConfigError(cfg.path, "start.period_doubling", "a readable family.npz",
-                          f"{path}: {type(exc).__name__}") from None
-    if str(fam.get("format", "")) != FAMILY_FORMAT or int(fam.get("format_version", 0)) != FAMILY_VERSION:
-        raise ConfigError(cfg.path, "start.period_doubling", "a family.npz written by this version "
-                          "of family", path)
-    try:
-        problem = rebuild(json.loads(str(fam["problem_json"])), path, cfg.problem_file,
-                          cfg.trust_source)
+        problem = rebuild(ident, path, cfg.problem_file, cfg.trust_source)
     except ProblemIdentityError as exc:
         raise ConfigError(cfg.path, "start.period_doubling", "a family of a problem this program "
                           "builds", str(exc)) from None
-    events = [e for e in json.loads(str(fam["events_json"]))
-              if e["kind"] == "unit_circle" and "period doubling" in e["detail"]]
     if cfg.pd_event >= len(events):
         raise ConfigError(cfg.path, "start.event", f"an index below {len(events)} (the family's "
                           "period-doubling points)", cfg.pd_event)
@@ -115,6 +103,36 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
     R, Jac, prop, J = fixed_H_system(hs, v2, values2)
     orbit = Orbit(v2[:hs.n_y], v2[hs.n_y:hs.n_y + P2], values2, levels, J=float(J), H=float(v2[-1]))
     return hs, orbit, None, t_new
+
+
+FAMILY_ARRAYS = ("branch", "index", "level_values", "y0", "arc_lengths", "H", "label", "label_name",
+                 "levels")
+
+
+def _read_family_file(cfg: FamilyConfig, path: str) -> tuple:
+    """(arrays, problem identity, period-doubling events) of a stored family.npz, every
+    member checked before it is read (transcription/npzfile.py); ConfigError if it is not
+    a family file of this version."""
+    from transcription.npzfile import CheckedNpz, NpzError
+    bad = lambda why: ConfigError(cfg.path, "start.period_doubling", "a family.npz written by "
+                                  "this version of family", f"{path}: {why}")
+    try:
+        with CheckedNpz(path) as z:     # headers checked first: bounded, passive data
+            if z.text("format") != FAMILY_FORMAT or int(z.scalar("format_version", "iu")) != FAMILY_VERSION:
+                raise bad("another format or version")
+            ident = json.loads(z.text("problem_json"))
+            events = [e for e in json.loads(z.text("events_json"))
+                      if e["kind"] == "unit_circle" and "period doubling" in e["detail"]]
+            for e in events:
+                e["branch"], e["index"] = int(e["branch"]), int(e["index"])
+            fam = {k: z.get(k) for k in FAMILY_ARRAYS}
+    except KeyError as exc:
+        raise bad(f"key {exc.args[0]!r} missing") from None
+    except (NpzError, TypeError, RecursionError) as exc:
+        raise bad(str(exc) or type(exc).__name__) from None
+    except (OSError, ValueError) as exc:
+        raise bad(type(exc).__name__) from None
+    return fam, ident, events
 
 
 def _start_solution(cfg: FamilyConfig):

@@ -175,6 +175,10 @@ def rebuild(ident: dict, what: str, problem_file: str | None = None,
     """
     if not isinstance(ident, dict) or not isinstance(ident.get("fingerprint"), str):
         raise ProblemIdentityError(f"{what}: carries no problem identity")
+    for key in ("parameters", "options"):
+        value = ident.get(key) or {}
+        if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+            raise ProblemIdentityError(f"{what}: its problem identity's {key} is not a mapping of names")
     if ident.get("builtin") is not None:
         if problem_file is not None:
             raise ProblemIdentityError(f"{what}: its problem is the builtin {ident['builtin']!r}, "
@@ -224,8 +228,11 @@ def _chosen_source(ident: dict, what: str, problem_file: str | None, trust_sourc
         return stored
     if stored is None and sources.trusted(sha) and path and os.path.isfile(path):
         # An older result without its source: the file the user ran, if still unchanged.
-        text = sources.read_source(path)
-        if sources.source_sha256(text) == sha:
+        try:
+            text = sources.read_source(path)
+        except (OSError, ValueError):
+            text = None
+        if text is not None and sources.source_sha256(text) == sha:
             return text
     if stored is None:
         raise ProblemIdentityError(f"{what}: its problem file {path} (sha256 {sha[:12]}) is not "

@@ -64,7 +64,7 @@ def claim_folder(cfg, out: str, restart: bool) -> None:
             owner = json.load(fh)
     except (OSError, ValueError):
         owner = None
-    held = any(os.path.exists(os.path.join(out, f)) for f in ("points", "base"))
+    held = owner is not None or any(os.path.exists(os.path.join(out, f)) for f in ("points", "base"))
     ours = isinstance(owner, dict) and owner.get("key") == cfg.key
     if held and not ours and not restart:
         who = (f"the sweep {owner.get('name')!r} of {owner.get('config')}" if isinstance(owner, dict)
@@ -83,6 +83,23 @@ def claim_folder(cfg, out: str, restart: bool) -> None:
                                      "base": cfg.base_path, "problem": cfg.problem_ref}))
 
 
+def lock_folder(out: str):
+    """An exclusive lock on DIR/sweep.lock for the whole run (released when the process
+    ends, however it ends): two sweeps never write one folder at once.  None if taken."""
+    import fcntl
+    fh = open(os.path.join(out, "sweep.lock"), "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        return None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"{os.getpid()}\n")
+    fh.flush()
+    return fh
+
+
 def base_solution(cfg, out: str, log) -> bytes | None:
     """The base run's solution (solved once, kept in DIR/base/ and reused while the sweep's
     key is unchanged): the warm start of the points next to it."""
@@ -95,8 +112,10 @@ def base_solution(cfg, out: str, log) -> bytes | None:
     stamp, sol_path = os.path.join(base_dir, "key.txt"), os.path.join(base_dir, "solution.npz")
     if _read_text(stamp) == cfg.key and os.path.isfile(sol_path):
         try:
+            with open(sol_path, "rb") as fh:
+                data = fh.read()
             load_solution(sol_path)
-            return open(sol_path, "rb").read()
+            return data
         except (SolutionFileError, OSError):
             log("the stored base run is unreadable: solving it again")
     with sources.provided(cfg.problem_sources):    # the base as read, not as the file is now
@@ -126,6 +145,12 @@ def _run(cfg, out: str, args) -> int:
     from .engine import SchedulerLost, new_run, run_dask, run_serial, start_cluster
     from .progress import Progress
     from .store import write_tables
+    lock = lock_folder(out)
+    if lock is None:
+        print(f"sweep: error: --out {out}: another sweep is running in this folder "
+              f"(see {os.path.join(out, 'sweep.lock')}); wait for it or use another --out",
+              file=sys.stderr)
+        return 2
     try:
         claim_folder(cfg, out, args.restart)
     except ConfigError as exc:

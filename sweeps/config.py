@@ -44,6 +44,7 @@ class SweepConfig:
     problem_ref: dict = field(default_factory=dict)   # builtin + options, or file + sha256
     problem_sources: dict = field(default_factory=dict)   # file -> the source the workers build
     guess_sha256: str | None = None                   # the base run's stored guess, if any
+    guess_bytes: bytes | None = None                  # ... its content, sent with every task
 
     @property
     def base_dir(self) -> str:
@@ -195,7 +196,8 @@ def _problem_content(cfg: SweepConfig, base_cfg) -> None:
         cfg.problem_sources = {os.path.abspath(spec.file): spec.source}
     if base_cfg.guess.source and os.path.isfile(base_cfg.guess.source):
         with open(base_cfg.guess.source, "rb") as fh:
-            cfg.guess_sha256 = hashlib.sha256(fh.read()).hexdigest()
+            cfg.guess_bytes = fh.read()
+        cfg.guess_sha256 = hashlib.sha256(cfg.guess_bytes).hexdigest()
 
 
 def apply_overrides(data: dict, overrides: dict, base_bounds: dict) -> dict:

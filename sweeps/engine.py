@@ -51,12 +51,12 @@ class SweepRun:
     def checked(self, result: dict) -> dict:
         """The result, or a failed one if it was computed with another problem than the one
         this process builds for its values (a worker with other code or another file)."""
-        if (result.get("verification") or {}).get("interrupted"):
-            return dict(failed_result(result["id"], result["values"], "its verification was "
-                                      "interrupted"), seconds=result.get("seconds"))
+        from transcription.summary import STORED
         got = result.get("identity")
         if got is None:
-            return result
+            if result.get("status") not in STORED:
+                return result               # failed before its problem was built
+            got = {}                        # a result that cannot say what it computed
         want = self.expected_identity(result["values"])
         differ = [k for k in ("builtin", "options", "sha256", "parameters", "fingerprint")
                   if got.get(k) != want.get(k)]
@@ -64,7 +64,8 @@ class SweepRun:
             return result
         self.refused.append(result["id"])
         why = (f"refused: the worker computed another problem ({', '.join(differ)} differ: "
-               f"fingerprint {str(got.get('fingerprint'))[:12]}, expected {want['fingerprint'][:12]})")
+               f"fingerprint {str(got.get('fingerprint'))[:12]}, expected {want['fingerprint'][:12]})"
+               if got else "refused: the result does not say which problem it was computed with")
         return dict(failed_result(result["id"], result["values"], why), identity=got,
                     warm_start=result.get("warm_start", ""), seconds=result.get("seconds"))
 
@@ -86,7 +87,7 @@ def tasks_of(run: SweepRun, base_solution: bytes | None) -> dict:
     cfg = run.cfg
     common = {"data": cfg.base_data, "base_bounds": cfg.base_bounds, "source": cfg.path,
               "base_dir": cfg.base_dir, "verify": cfg.verify, "base_solution": base_solution,
-              "problem_sources": cfg.problem_sources}
+              "problem_sources": cfg.problem_sources, "guess_bytes": cfg.guess_bytes}
     return {p.id: dict(common, id=p.id, values=p.values) for p in run.planned}
 
 

@@ -109,6 +109,12 @@ def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
     from transcription import optimize
     from transcription.checks import ConfigError
     data = apply_overrides(task["data"], task["values"], task["base_bounds"])
+    if task.get("guess_bytes") is not None:
+        # The base run's stored guess as the sweep read it, not a file of this machine.
+        path = os.path.join(tmp, "base_guess.npz")
+        with open(path, "wb") as fh:
+            fh.write(task["guess_bytes"])
+        data["guess"] = dict(data.get("guess") or {}, **{"from": path})
     source = f"{task['source']} (point {task['id']})"
     cold = _parse(data, source, task["base_dir"])
     out["identity"] = point_identity(cold.problem)
@@ -136,6 +142,8 @@ def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
     if res.summary["status"] in STORED:    # optimal, or qualified (acceptable, ...)
         from transcription.solution import solution_bytes
         out["solution"] = solution_bytes(res.solution)
+        # The identity of what is stored (the warm run built its own problem).
+        out["identity"] = {k: v for k, v in res.solution.problem.items() if k != "source"}
         if task["verify"]:
             _verify(out, res.solution)
 

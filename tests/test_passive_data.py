@@ -157,6 +157,9 @@ def _states_key(path):
     ("a NaN among the states", "nan_state", "not a finite number"),
     ("a negative phase duration", "negative_duration", "must be positive"),
     ("integers where floats belong", "int_states", "expected floats"),
+    ("a corrupt deflate stream", "corrupt_deflate", "read"),
+    ("JSON nested 100000 deep", {"stats_json": np.array("[" * 100000)}, "not valid JSON"),
+    ("an identity whose parameters are a number", "identity_parameters", "not a mapping"),
 ])
 def test_malformed_solutions_are_one_line_and_exit_2(oscillator, tmp_path, name, change, words):
     tmp, src = oscillator
@@ -186,6 +189,20 @@ def test_malformed_solutions_are_one_line_and_exit_2(oscillator, tmp_path, name,
         else:
             arrays["phase0_states"] = np.round(arrays["phase0_states"]).astype(int)
         np.savez(dst, **arrays)
+    elif change == "corrupt_deflate":
+        with np.load(src) as z:
+            arrays = {k: z[k] for k in z.files}
+        np.savez_compressed(dst, **arrays)
+        with zipfile.ZipFile(dst) as zf:
+            info = zf.getinfo("phase0_states.npy")
+        raw = bytearray(dst.read_bytes())
+        mid = info.header_offset + 30 + len(info.filename) + 200    # inside its deflated data
+        raw[mid:mid + 40] = bytes(40)
+        dst.write_bytes(bytes(raw))
+    elif change == "identity_parameters":
+        ident = json.loads(str(np.load(src)["problem_json"]))
+        ident["parameters"] = 5
+        _rewrite(src, dst, {"problem_json": np.array(json.dumps(ident))})
     elif change == "lying_header":
         _crafted_header(src, dst, "phase0_states", (10 ** 6, 10 ** 6))
     else:
@@ -250,3 +267,25 @@ def test_a_stored_J_that_is_not_its_orbits_is_said(oscillator, tmp_path):
     assert "WARNING: the solution's stored J = 5 is not its orbit's J" in proc.stdout
     proc = run(["verify", src], tmp / "home_trust", tmp_path)
     assert "WARNING" not in proc.stdout
+
+
+@pytest.mark.parametrize("change,words", [
+    ({"format_version": np.array([[1]])}, "format_version"),
+    ({"events_json": None}, "events_json"),
+    ({"events_json": np.array('[{"kind": "unit_circle", "detail": "period doubling"}]')}, "branch"),
+])
+def test_a_crafted_family_file_is_one_line_and_exit_2(oscillator, tmp_path, change, words):
+    tmp, _ = oscillator
+    fam_cfg = tmp / "fam.yaml"
+    if not (tmp / "fam" / "family.npz").exists():
+        fam_cfg.write_text(yaml.safe_dump({"start": {"config": "osc.yaml"},
+                                           "continuation": {"members": 4}}))
+        proc = run(["family", fam_cfg, "--out", tmp / "fam", "--no-plots", "--quiet"], tmp / "home_trust", tmp)
+        assert proc.returncode == 0, proc.stderr
+    bad = _rewrite(tmp / "fam" / "family.npz", tmp_path / "family.npz", change)
+    pd = tmp_path / "pd.yaml"
+    pd.write_text(yaml.safe_dump({"start": {"period_doubling": str(bad)}}))
+    proc = run(["family", pd, "--out", tmp_path / "o"], tmp / "home_trust", tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    err = one_line(proc)
+    assert words in err and "start.period_doubling" in err, err

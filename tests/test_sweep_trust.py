@@ -492,8 +492,36 @@ def test_a_point_whose_verification_was_interrupted_is_not_finished(tmp_path, mo
             "problem_sources": cfg.problem_sources}
     with pytest.raises(KeyboardInterrupt):
         run_point(task)
-    # And a result that arrives so (from a worker) is recorded as a failure a rerun redoes.
+
+
+def test_a_stored_result_that_does_not_say_its_problem_is_refused(tmp_path):
+    """A result with a solution but no identity (a worker of an older version, say) is not
+    stored: it could be other physics."""
+    from sweeps.config import load_sweep_config
+    from sweeps.engine import SweepRun
+    cfg = load_sweep_config(str(user_folder(tmp_path, zetas=[0.08])))
     run = SweepRun(cfg, str(tmp_path / "out"), [])
-    got = run.checked({"id": "p1", "values": {"zeta": 0.08}, "status": "optimal",
-                       "verification": {"interrupted": True}, "identity": None})
-    assert got["status"] == "error" and got["failure"] == "infrastructure"
+    got = run.checked({"id": "p1", "values": {"zeta": 0.08}, "status": "optimal", "identity": None,
+                       "solution": b"..."})
+    assert got["status"] == "error" and got["failure"] == "infrastructure" and got["solution"] is None
+    assert "does not say which problem" in got["message"]
+    failed = {"id": "p1", "values": {"zeta": 0.08}, "status": "error", "identity": None}
+    assert run.checked(failed) is failed
+
+
+def test_two_sweeps_never_write_one_folder_at_once(tmp_path):
+    cfg = user_folder(tmp_path, zetas=[0.05, 0.06, 0.07, 0.08, 0.09, 0.10])
+    out = tmp_path / "out"
+    first = subprocess.Popen([os.path.join(BIN, "sweep"), str(cfg), "--workers", "1", "--out", str(out)],
+                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert first.stdout.readline().startswith("sweep sw:")        # it holds the folder
+        for extra in ([], ["--restart"]):
+            second = sweep([cfg, "--workers", "1", "--out", out, *extra], tmp_path)
+            assert second.returncode == 2
+            err = second.stderr.strip()
+            assert len(err.splitlines()) == 1 and "another sweep is running" in err, err
+    finally:
+        stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr
+    assert len(table(out)) == 6

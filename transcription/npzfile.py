@@ -10,8 +10,10 @@ a line instead of costing gigabytes or a MemoryError.
 """
 from __future__ import annotations
 
+import lzma
 import math
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -35,12 +37,17 @@ def _header(fh):
     return shape, dtype, fh.tell()
 
 
-def members(path: str) -> dict:
+# What a damaged or crafted member can raise while it is inflated.
+DECODE_ERRORS = (zipfile.BadZipFile, zlib.error, lzma.LZMAError, EOFError, OSError)
+
+
+def members(source) -> dict:
     """name -> (shape, dtype) of every array, from the headers alone; NpzError if any
-    member is not a plain array of the size the zip declares."""
+    member is not a plain array of the size the zip declares.  source: a path or an
+    open binary file."""
     out, total = {}, 0
     try:
-        with zipfile.ZipFile(path) as zf:
+        with zipfile.ZipFile(source) as zf:
             for info in zf.infolist():
                 if not info.filename.endswith(".npy"):
                     continue
@@ -61,7 +68,7 @@ def members(path: str) -> dict:
                 out[name] = (tuple(shape), dtype)
     except zipfile.BadZipFile as exc:
         raise NpzError(f"not a readable .npz ({exc})") from None
-    except (EOFError, zipfile.LargeZipFile, NotImplementedError, RuntimeError) as exc:
+    except DECODE_ERRORS + (zipfile.LargeZipFile, NotImplementedError, RuntimeError) as exc:
         raise NpzError(f"not a readable .npz ({type(exc).__name__})") from None
     except ValueError as exc:            # numpy's own header errors
         if isinstance(exc, NpzError):
@@ -75,14 +82,23 @@ class CheckedNpz:
 
     def __init__(self, path: str):
         self.path = path
-        self.headers = members(path)
-        self._z = np.load(path, allow_pickle=False)
+        # One open file for the headers and the arrays: a file replaced in between (an
+        # atomic rewrite) cannot slip unchecked arrays in.
+        self._fh = open(path, "rb")
+        try:
+            self.headers = members(self._fh)
+            self._fh.seek(0)
+            self._z = np.load(self._fh, allow_pickle=False)
+        except BaseException:
+            self._fh.close()
+            raise
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self._z.close()
+        self._fh.close()
 
     def __contains__(self, name: str) -> bool:
         return name in self.headers
@@ -109,7 +125,7 @@ class CheckedNpz:
                            f"{' or '.join(wanted)}")
         try:
             return self._z[name]
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        except DECODE_ERRORS + (ValueError,) as exc:
             raise NpzError(f"key {name!r} cannot be read ({type(exc).__name__})") from None
 
     def scalar(self, name: str, kinds: str) -> np.ndarray:

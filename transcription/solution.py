@@ -175,13 +175,16 @@ def _open_checked(path: str) -> CheckedNpz:
 
 
 def _check_format(z: CheckedNpz, path: str) -> None:
-    if "format" not in z or z.shape("format") != () or z.headers["format"][1].kind != "U" \
-            or z.text("format") != FORMAT_NAME:
+    try:
+        foreign = z.text("format") != FORMAT_NAME
+    except (KeyError, NpzError):
+        foreign = True
+    if foreign:
         raise SolutionFileError(f"{path}: not a periodic-cruise solution (key 'format' missing or foreign)")
-    if "format_version" not in z or z.shape("format_version") != () \
-            or z.headers["format_version"][1].kind not in "iu":
-        raise SolutionFileError(f"{path}: key 'format_version' must be an integer scalar")
-    version = int(z.scalar("format_version", "iu"))
+    try:
+        version = int(z.scalar("format_version", "iu"))
+    except (KeyError, NpzError):
+        raise SolutionFileError(f"{path}: key 'format_version' must be an integer scalar") from None
     if version != FORMAT_VERSION:
         raise SolutionFileError(
             f"{path}: key 'format_version' is {version}, this program reads version {FORMAT_VERSION}"
@@ -191,7 +194,7 @@ def _check_format(z: CheckedNpz, path: str) -> None:
 def _json_text(z: CheckedNpz, name: str, path: str, kind=dict):
     try:
         value = json.loads(z.text(name))
-    except ValueError:
+    except (ValueError, RecursionError):
         raise SolutionFileError(f"{path}: key {name!r} is not valid JSON") from None
     if not isinstance(value, kind):
         raise SolutionFileError(f"{path}: key {name!r} must hold a JSON {kind.__name__}")
