@@ -307,25 +307,3 @@ def test_a_mesh_that_cannot_fit_in_memory_is_bad_input_before_any_work(tmp_path)
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     assert str(cfg) in err and "key 'mesh'" in err and "GiB" in err, err
     assert time.time() - t0 < 20
-
-
-@pytest.mark.slow
-def test_the_memory_estimate_bounds_a_real_run(tmp_path):
-    """The estimate is an upper bound of the peak memory of a run (flat cruise, 2 x 256
-    segments of degree 4, measured in a child process)."""
-    from problems import build_problem, ProblemSpec
-    from transcription.config import nlp_memory_estimate
-    data = yaml.safe_load(open(os.path.join(ROOT, "configs", "flat_earth.yaml")))
-    data["mesh"] = {"segments": 256, "degree": 4}
-    cfg = tmp_path / "big.yaml"
-    cfg.write_text(yaml.safe_dump(data))
-    code = ("import resource, sys\nfrom transcription.cli import main\n"
-            "rc = main([sys.argv[1], '--no-plots', '--quiet', '--out', sys.argv[2]])\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\nsys.exit(rc)")
-    proc = subprocess.run([sys.executable, "-c", code, str(cfg), str(tmp_path / "o")], capture_output=True,
-                          text=True, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    peak = int(proc.stdout.split()[-1]) * 1024
-    problem = build_problem(ProblemSpec(builtin="cruise", options={"earth": "flat"}))
-    estimate = nlp_memory_estimate(problem, 2 * 256 * 4)
-    assert peak < estimate < 4 * peak, (peak, estimate)

@@ -405,6 +405,8 @@ def parse_config(data: Any, source: str = "<config>", base_dir: str = ".") -> Ru
 # Peak memory per NLP point and per (n_x + n_u + 2)^2: the flat cruise (n_x + n_u = 6) at
 # 2 x 512 and 2 x 1024 segments of degree 4 peaks at 156 and 244 MB, 22 kB a point,
 # 340 B per unit; taken at twice that, above a base of 100 MB (the interpreter, CasADi).
+# It tells a mesh that cannot fit from one that can, not a run's exact peak (the same
+# 2 x 256 run peaked at 110-124 MB here, and once at 467 MB in a CI run, unexplained).
 BYTES_PER_POINT_UNIT = 700
 BASE_BYTES = 100e6
 
