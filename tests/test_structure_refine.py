@@ -48,10 +48,16 @@ def test_refinement_meets_its_tolerance_and_matches_a_fine_uniform_mesh(auto_run
 
 def test_a_guess_leading_elsewhere_is_reported_as_found():
     """From M = 2 without the Mach box the run lands on another local minimum (a
-    subsonic-dipping orbit with J = 1.7393); it is reported, not replaced by the paper's."""
+    subsonic-dipping orbit with J = 1.7393); it is reported, not replaced by the paper's.
+
+    Where a solve from so far away ends is chaotic in the round-off: from period 1.0 (the
+    guess this test had) the code before issue 17 ended at the steady cruise (acceptable,
+    J = 1.82998) once the guessed period moved by 1e-10, and the Hessian assembled node by
+    node, equal to CasADi's to 5e-13 of its largest entry, did the same.  From period 1.5
+    both codes reach J = 1.7393 for guesses 1e-10 apart; 1e-6 apart they do not."""
     data = yaml.safe_load(open(f"{ROOT}/configs/flat_earth.yaml"))
     data["bounds"] = {}
-    data["guess"].update(mach=2.0, period=1.0)
+    data["guess"].update(mach=2.0, period=1.5)
     data["solver"]["print_level"] = 0
     res = solve(parse_config(data, "elsewhere.yaml"))
     s = res.summary

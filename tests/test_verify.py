@@ -322,15 +322,22 @@ def test_unstable_subsonic_orbit_is_closed_by_multiple_shooting(tmp_path, capsys
     ~1e8: one pass per arc cannot close it, nodes inside the arcs can.  Closed, it
     violates the switching law near r = 0, so it is not an extremal of the problem."""
     import yaml
-    from transcription.config import load_config
+    from transcription.config import load_config, parse_config
     from transcription.run import solve
     from transcription.solution import save_solution
     from .conftest import FLAT_CONFIG
     data = yaml.safe_load(open(FLAT_CONFIG))
     data["bounds"] = {}
-    data["guess"].update(mach=2.0, period=1.0)
-    data["mesh"] = {"segments": 8, "degree": 8, "tolerance": 1e-10, "max_degree": 14}
     data["solver"]["print_level"] = 0
+    # Where a solve from a plain guess this far away ends is chaotic in the round-off (see
+    # test_a_guess_leading_elsewhere_is_reported_as_found): the orbit is reached from
+    # period 1.5 on the default mesh, then refined to 1e-10 from it (32 iterations).
+    data["guess"].update(mach=2.0, period=1.5)
+    first = solve(parse_config(data, str(tmp_path / "first.yaml")))
+    assert first.summary["J"] == pytest.approx(1.7393075, abs=1e-6)
+    save_solution(first.solution, str(tmp_path / "first.npz"))
+    data["guess"] = {"from": "first.npz"}
+    data["mesh"] = {"segments": 8, "degree": 8, "tolerance": 1e-10, "max_degree": 14}
     cfg_path = tmp_path / "sub.yaml"
     cfg_path.write_text(yaml.safe_dump(data))
     res = solve(load_config(str(cfg_path)))

@@ -28,6 +28,7 @@ import numpy as np
 from problems import PeriodicProblem
 from .interrupt import check as check_interrupt
 from .mesh import OrbitGrid
+from .hessian import lagrangian_hessian
 from .scaling import Scaling, automatic_scaling, objective_scale
 
 DEFAULT_PHASE_DURATION = (1e-4, 1e3)
@@ -466,9 +467,13 @@ class PeriodicCollocationNLP:
         # The same expressions built again on the scaled variables (composing z, f, g with a
         # Function call instead costs Ipopt's derivative generation twice the time).
         zs, f, g, _, _ = self._symbolic_problem(self.z_scale)
+        options = dict(self._options)
+        if options.get("ipopt.hessian_approximation") == "exact":
+            # Assembled node by node (hessian.py): CasADi's own grows with the square of the mesh.
+            options["hess_lag"] = lagrangian_hessian(self, self.z_scale, self.g_scale, self.f_scale)
         self.solver = ca.nlpsol("periodic_" + self.problem.name, "ipopt",
                                 {"x": zs, "f": f / self.f_scale, "g": g / ca.DM(self.g_scale)},
-                                self._options)
+                                options)
         self.build_seconds += time.perf_counter() - t0
 
     def vector_scales(self, scaling: Scaling) -> tuple:
