@@ -18,6 +18,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 import yaml
 
@@ -32,15 +33,13 @@ def timed(self, guess):
     out = solve(self, guess)
     st = self.solver.stats()
     evals[0] += sum(v for k, v in st.items() if k.startswith("t_wall_nlp_") and v)
-    ipopt[0] += st.get("t_wall_total", 0.0) or 0.0
+    ipopt[0] += out.solve_seconds           # the Ipopt call, its evaluations included
     return out
 nlp.PeriodicCollocationNLP.solve = timed
 from transcription.cli import main
-t0 = time.perf_counter()
 rc = main([sys.argv[1], "--no-plots", "--quiet", "--out", sys.argv[2]])
-wall = time.perf_counter() - t0
 s = json.load(open(sys.argv[2] + "/summary.json"))
-print(json.dumps({"rc": rc, "wall": wall, "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+print(json.dumps({"rc": rc, "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
                   "build": s["build_seconds"], "evals": evals[0], "ipopt": ipopt[0], "J": s["J"],
                   "points": s["n_points"], "status": s["status"]}))
 """
@@ -58,12 +57,14 @@ def _config(tmp: str, segments: int) -> str:
 
 def _run(config: str, out: str, tree: str | None) -> dict:
     env = dict(os.environ, PYTHONPATH=tree) if tree else None
+    t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", CHILD, config, out], capture_output=True, text=True,
                           cwd=tree or ROOT, env=env)
+    wall = time.perf_counter() - t0            # the whole process, imports included
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
     if not lines:
         raise SystemExit(f"the run failed: {proc.stderr[-2000:]}")
-    return json.loads(lines[-1])
+    return dict(json.loads(lines[-1]), wall=wall)
 
 
 def _row(label: str, segments: int, r: dict) -> str:
@@ -87,7 +88,7 @@ def main():
                 tree = None
         try:
             print(f"{'code':<9} {'segments':>8} {'points':>7} {'wall':>10} {'peak':>11} {'build':>9} "
-                  f"{'f evals':>9} {'Ipopt rest':>9}  J")
+                  f"{'f evals':>9} {'Ipopt':>9}  J            (Ipopt: the rest of its solves)")
             results = {}
             for n in segments:
                 cfg = _config(tmp, n)
