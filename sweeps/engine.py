@@ -163,17 +163,12 @@ def start_cluster(workers: int, scheduler: str | None):
     return client, cluster, f"Dask LocalCluster, {workers} workers (TLS, 127.0.0.1)"
 
 
-def _stop_worker_http(dask_worker) -> None:
-    server = getattr(dask_worker, "http_server", None)
-    if server is not None:
-        server.stop()
-
-
 def stop_http_servers(client, cluster) -> None:
     server = getattr(cluster.scheduler, "http_server", None)
     if server is not None:
         cluster.sync(_call_in_loop, server.stop)
-    client.run(_stop_worker_http)
+    from .no_http import NoHTTP       # imports distributed: only when a cluster starts
+    client.register_plugin(NoHTTP())
 
 
 async def _call_in_loop(fn) -> None:

@@ -319,6 +319,12 @@ if __name__ == "__main__":
     client, cluster, what = start_cluster(2, None)
     pids = list(client.run(os.getpid).values())
     print(json.dumps({{"address": cluster.scheduler_address, "pids": [os.getpid()] + pids}}), flush=True)
+    sys.stdin.readline()                 # the test kills a worker: its nanny starts another
+    client.wait_for_workers(2, timeout=60)
+    import time
+    time.sleep(1.0)
+    pids = [p for p in client.run(os.getpid).values() if p not in pids]
+    print(json.dumps({{"pids": pids}}), flush=True)
     sys.stdin.readline()
     client.close(); cluster.close()
 ''')
@@ -331,6 +337,14 @@ if __name__ == "__main__":
         ports = set().union(*(_listening_ports(pid) for pid in info["pids"]))
         assert ports and 8787 not in ports
         assert not any(_speaks_http(p) for p in ports), ports
+        # A worker that dies is restarted by its nanny without an HTTP server either.
+        os.kill(info["pids"][1], signal.SIGKILL)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        restarted = json.loads(proc.stdout.readline())["pids"]
+        assert len(restarted) == 1
+        ports = _listening_ports(restarted[0])
+        assert ports and not any(_speaks_http(p) for p in ports), ports
     finally:
         proc.stdin.write("\n")
         proc.stdin.close()
