@@ -175,20 +175,6 @@ async def _call_in_loop(fn) -> None:
     fn()
 
 
-def http_ports(client, cluster) -> list:
-    """The HTTP ports still listening on the scheduler and the workers (for the tests)."""
-    def listening(server) -> list:
-        socks = getattr(server, "_sockets", {}).values() if server is not None else ()
-        return [s.getsockname()[1] for s in socks if s.fileno() != -1]
-
-    def worker_ports(dask_worker):
-        return listening(getattr(dask_worker, "http_server", None))
-    ports = listening(getattr(cluster.scheduler, "http_server", None))
-    for found in client.run(worker_ports).values():
-        ports += found
-    return ports
-
-
 def run_dask(run: SweepRun, base_solution: bytes | None, client, progress, poll: float = 0.5,
              patience: float = 10.0) -> None:
     """Submit every unfinished point with its parent's future as a dependency; write each

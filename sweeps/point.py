@@ -67,10 +67,12 @@ def failed_result(point_id: str, values: dict, message: str = "", failure: str =
             "failure": failure, "identity": None}
 
 
-def point_identity(problem) -> dict:
-    """What a point's result says it was computed with (the source itself stays out)."""
+def point_identity(problem=None, stored: dict | None = None) -> dict:
+    """What a point's result says it was computed with: a built problem's identity, or a
+    stored solution's (the source itself stays out)."""
     from problems import identity
-    return {k: v for k, v in identity(problem).items() if k != "source"}
+    ident = identity(problem) if stored is None else stored
+    return {k: v for k, v in ident.items() if k != "source"}
 
 
 def run_point(task: dict, parent: dict | None = None) -> dict:
@@ -143,7 +145,7 @@ def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
         from transcription.solution import solution_bytes
         out["solution"] = solution_bytes(res.solution)
         # The identity of what is stored (the warm run built its own problem).
-        out["identity"] = {k: v for k, v in res.solution.problem.items() if k != "source"}
+        out["identity"] = point_identity(stored=res.solution.problem)
         if task["verify"]:
             _verify(out, res.solution)
 

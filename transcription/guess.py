@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .analysis import check_shapes
 from .checks import ConfigError
 from .config import GuessConfig, RunConfig
 from .mesh import OrbitGrid, interpolate_collocated
@@ -114,11 +115,15 @@ def initial_guess(cfg: RunConfig, grid: OrbitGrid, levels: list) -> tuple:
         except SolutionFileError as exc:
             raise ConfigError(cfg.path, "guess.from", "a readable stored solution", str(exc)) from None
         pr = cfg.problem
-        if (stored.problem.get("name") != pr.name or stored.X.shape[0] != pr.n_x
-                or stored.U.shape[0] != pr.n_u or sorted(stored.design) != sorted(pr.design_names)):
-            # Parameters may differ (a warm start across a sweep); the problem's shape may not.
+        # Parameters may differ (a warm start across a sweep); the problem's shape may not.
+        try:
+            if stored.problem.get("name") != pr.name:
+                raise SolutionFileError(f"{cfg.guess.source}: a solution of the problem "
+                                        f"{stored.problem.get('name')!r}")
+            check_shapes(pr, stored, cfg.guess.source)
+        except SolutionFileError as exc:
             raise ConfigError(cfg.path, "guess.from", f"a solution of the problem {pr.name!r} (same "
-                              "states, controls and design parameters)", cfg.guess.source)
+                              "states, controls and design parameters)", str(exc)) from None
         if stored.levels != levels:
             raise ConfigError(cfg.path, "guess.from", f"a solution with the arcs {levels}",
                               stored.levels)
