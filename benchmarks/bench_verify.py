@@ -81,7 +81,7 @@ def main():
                             args.repeat)[0]
         sys.path.insert(0, ROOT)
         from transcription.analysis import problem_of
-        from transcription.solution import load_solution
+        from core.solution import load_solution
         from verify.hamiltonian import HamiltonianSystem
         from verify.shooting import shoot
         from verify.sufficiency import verify_orbit

@@ -12,8 +12,8 @@ from __future__ import annotations
 import os
 import sys
 
-from transcription import interrupt
-from transcription.cliutil import config_parser, run_config_command, run_interruptible
+from core import interrupt
+from core.cliutil import config_parser, run_config_command, run_interruptible
 
 CHECKPOINT_EVERY = 10      # members between two stores of the family so far
 
@@ -34,7 +34,7 @@ def _keep_partial(exc, cfg, out, store) -> str:
 
 def _traced(trace, cfg, out, store):
     """(the run, None), or (None, the exit code) after one line on a failure."""
-    from transcription.checks import ConfigError
+    from core.checks import ConfigError
     try:
         return trace(), None
     except ConfigError as exc:
@@ -77,7 +77,7 @@ def _main(argv) -> int:
 
 
 def _run(cfg, out: str, args) -> int:
-    from transcription.figure_workers import FigureWorkers
+    from core.figure_workers import FigureWorkers
     plots = cfg.plots and not args.no_plots
     workers = FigureWorkers.start() if plots else None   # matplotlib loads while we trace
     try:
@@ -88,7 +88,7 @@ def _run(cfg, out: str, args) -> int:
 
 
 def _trace_and_store(cfg, out: str, args, workers) -> int:
-    from transcription.checks import ConfigError
+    from core.checks import ConfigError
     from .run import run_family
     from .store import write_family
     log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
@@ -169,7 +169,7 @@ def _print_summary(summary: dict) -> None:
 def _figures(summary: dict, out: str, problem, workers) -> None:
     """The family's figures and each crossing's, shared among the drawing processes (or
     drawn here without them)."""
-    from transcription.figures import figures_from_file
+    from transcription.figures import figures_from_file, share_orbit_figures
     from .figures import family_figures
     family_args = (os.path.join(out, "family.npz"), os.path.join(out, "summary.json"),
                    os.path.join(out, "figures"))
@@ -184,9 +184,9 @@ def _figures(summary: dict, out: str, problem, workers) -> None:
             paths += figures_from_file(*args)
         errors = []
     else:
-        workers.family(*family_args)
+        workers.submit(family_figures, family_args, 4.0, ["the family figures"])
         for args in crossings:
-            workers.orbit(*args, problem)
+            share_orbit_figures(workers, *args, problem)
         report = workers.wait()
         paths, errors = report.paths, report.errors
     for e in errors:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from transcription.checks import (ConfigError, check_bool, check_document, check_mapping, check_number,
+from core.checks import (ConfigError, check_bool, check_document, check_mapping, check_number,
                                   check_pair, check_path, check_run_name, check_string, read_yaml)
 from .continuation import ContinuationSettings
 

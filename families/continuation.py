@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from problems import OrbitView
-from transcription.interrupt import check as check_interrupt
+from core.interrupt import check as check_interrupt
 from verify.flow import DenseOrbit
 from verify.hamiltonian import HamiltonianSystem
 from verify.monodromy import compose_monodromy

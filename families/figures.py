@@ -8,14 +8,14 @@ import os
 
 import numpy as np
 
-from problems.cruise_figures import finish_axes as finish
-from problems.cruise_figures import pyplot
+from core.plotting import finish_axes as finish
+from core.plotting import pyplot
 
 CROSSING_MARKERS = "osD^v<>p"
 
 
 def read_family(family_npz: str, summary_json: str) -> tuple:
-    from transcription.npzfile import CheckedNpz
+    from core.npzfile import CheckedNpz
     with CheckedNpz(family_npz) as z:          # headers checked first: bounded, passive data
         d = {k: z.get(k) for k in z.names()}
     with open(summary_json) as fh:
@@ -52,7 +52,7 @@ VERDICT_COLORS = {"locally_minimizing": "tab:green", "not_minimizing": "tab:red"
 def parameter_family_figure(d: dict, summary: dict, out_dir: str) -> list:
     """family.png: J, the period and each design value against the parameter, a marker per
     member coloured by its verdict, the folds as vertical lines."""
-    from problems.cruise_figures import fixed_layout, save_figure
+    from core.plotting import fixed_layout, save_figure
     plt = pyplot()
     x, name = d["label"], str(d["label_name"])
     design = sorted(k for k in d if k.startswith("design_"))

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from transcription.checks import ConfigError
+from core.checks import ConfigError
 
 
 @dataclass
@@ -158,7 +158,7 @@ class MemberSolver:
 
     def config(self, value: float, warm):
         from transcription.config import parse_config, with_guess_from
-        from transcription.solution import save_solution
+        from core.solution import save_solution
         data = copy.deepcopy(self.run_cfg.data)
         problem = dict(data["problem"])
         problem["parameters"] = dict(problem.get("parameters") or {}, **{self.settings.parameter: value})

@@ -11,8 +11,8 @@ import os
 import numpy as np
 
 from problems import identity
-from transcription.output import json_bytes, npz_bytes, write_atomic
-from transcription.solution import save_solution
+from core.output import json_bytes, npz_bytes, write_atomic
+from core.solution import save_solution
 
 PARAMETER_FAMILY_FORMAT = "periodic-cruise-parameter-family"
 PARAMETER_FAMILY_VERSION = 1

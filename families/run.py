@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from transcription.checks import ConfigError
-from transcription.solution import SolutionFileError, load_solution
+from core.checks import ConfigError
+from core.solution import SolutionFileError, load_solution
 from verify.api import close_orbit, system_for
 from verify.hamiltonian import HamiltonianSystem
 from verify.shooting import Orbit, shoot
@@ -111,9 +111,9 @@ FAMILY_ARRAYS = ("branch", "index", "level_values", "y0", "arc_lengths", "H", "l
 
 def _read_family_file(cfg: FamilyConfig, path: str) -> tuple:
     """(arrays, problem identity, period-doubling events) of a stored family.npz, every
-    member checked before it is read (transcription/npzfile.py); ConfigError if it is not
+    member checked before it is read (core/npzfile.py); ConfigError if it is not
     a family file of this version."""
-    from transcription.npzfile import CheckedNpz, NpzError
+    from core.npzfile import CheckedNpz, NpzError
     bad = lambda why: ConfigError(cfg.path, "start.period_doubling", "a family.npz written by "
                                   "this version of family", f"{path}: {why}")
     try:
@@ -281,7 +281,7 @@ def _find_crossings(state: dict, members: list, levels, log) -> None:
         try:
             ver = verify_orbit(hs, shot)
         except KeyboardInterrupt:
-            from transcription import interrupt
+            from core import interrupt
             state["failed_crossings"].append(
                 {"between_members": [i, j], "J": shot.orbit.J, "period": shot.orbit.period,
                  "message": f"{interrupt.name()} while it was verified (the orbit was closed)"})

@@ -9,8 +9,8 @@ import os
 import numpy as np
 
 from problems import identity
-from transcription.output import json_bytes, npz_bytes, write_atomic
-from transcription.solution import save_solution
+from core.output import json_bytes, npz_bytes, write_atomic
+from core.solution import save_solution
 from verify.store import orbit_to_solution
 from .continuation import Member, member_look, numeric_extras
 from .run import FAMILY_FORMAT, FAMILY_VERSION, FamilyResult

@@ -59,7 +59,7 @@ def peak_altitude_mach(view: OrbitView) -> float:
     The crest is bracketed by the samples around the highest one and located as
     the root of gamma on the view's dense interpolant.
     """
-    from .roots import brent_root
+    from core.roots import brent_root
     h, gamma = view.state("h_bar"), view.state("gamma")
     k = int(np.argmax(h))
     same = np.nonzero(view.arc == view.arc[k])[0]

@@ -19,8 +19,8 @@ import os
 import sys
 import time
 
-from transcription.cliutil import config_parser, run_config_command, run_interruptible
-from transcription.output import json_bytes, write_atomic
+from core.cliutil import config_parser, run_config_command, run_interruptible
+from core.output import json_bytes, write_atomic
 
 
 def main(argv=None) -> int:
@@ -57,7 +57,7 @@ def claim_folder(cfg, out: str, restart: bool) -> None:
     config, mesh, problem or guess) unless --restart, which removes that sweep's files only."""
     import json
     import shutil
-    from transcription.checks import ConfigError
+    from core.checks import ConfigError
     marker = os.path.join(out, "sweep.json")
     try:
         with open(marker) as fh:
@@ -109,7 +109,7 @@ def base_solution(cfg, out: str, log) -> bytes | None:
     from problems import sources
     from transcription import optimize
     from transcription.config import parse_config
-    from transcription.solution import SolutionFileError, load_solution, solution_bytes
+    from core.solution import SolutionFileError, load_solution, solution_bytes
     from transcription.summary import is_stored
     base_dir = os.path.join(out, "base")
     stamp, sol_path = os.path.join(base_dir, "key.txt"), os.path.join(base_dir, "solution.npz")
@@ -143,8 +143,8 @@ def _read_text(path: str) -> str | None:
 
 
 def _run(cfg, out: str, args) -> int:
-    from transcription import interrupt
-    from transcription.checks import ConfigError
+    from core import interrupt
+    from core.checks import ConfigError
     from .engine import SchedulerLost, new_run, run_dask, run_serial, start_cluster
     from .progress import Progress
     from .store import write_tables

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from transcription.checks import (ConfigError, check_bool, check_document, check_mapping, check_number,
+from core.checks import (ConfigError, check_bool, check_document, check_mapping, check_number,
                                   check_run_name, read_yaml)
 
 BOUND_SIDES = ("lower", "upper", "both")

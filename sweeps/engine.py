@@ -17,7 +17,7 @@ import os
 import time
 from dataclasses import dataclass, field
 
-from transcription import interrupt
+from core import interrupt
 from .plan import BASE, plan
 from .point import failed_result, point_identity, run_point
 from .store import load_finished, write_point

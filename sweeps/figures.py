@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from problems.cruise_figures import finish_axes, pyplot, save_figure
+from core.plotting import finish_axes, pyplot, save_figure
 
 VERDICT_STYLE = {"locally_minimizing": ("o", "tab:green"), "not_minimizing": ("x", "tab:red"),
                  "inconclusive": ("s", "tab:orange"), "": ("^", "0.4")}

@@ -45,7 +45,7 @@ def _parse(data: dict, source: str, base_dir: str, warm=None):
 def _readable_warm_start(warm: bytes, tmp: str) -> tuple:
     """((path, levels) of the warm start, "") or (None, why it cannot be read): an
     unreadable parent means a cold start, not a failed point."""
-    from transcription.solution import SolutionFileError, load_solution
+    from core.solution import SolutionFileError, load_solution
     path = os.path.join(tmp, "warm_start.npz")
     with open(path, "wb") as fh:
         fh.write(warm)
@@ -90,7 +90,7 @@ def run_point(task: dict, parent: dict | None = None) -> dict:
                 tempfile.TemporaryDirectory() as tmp:
             _solve_point(task, parent, out, tmp)
     except Exception as exc:          # the point fails, the sweep goes on
-        from transcription import interrupt
+        from core import interrupt
         interrupt.check()
         out["message"] = _one_line(exc)
         out["failure"] = _failure_kind(exc)
@@ -113,7 +113,8 @@ def _attempt(cfg, start: str, attempts: list):
     qualifications of a qualified result): its RunResult, or None when it raised an
     error of the problem's own (recorded as status error).  An interrupt and a failure of
     the machine (OSError, MemoryError) are raised: the point is not the problem's to judge."""
-    from transcription import interrupt, optimize
+    from core import interrupt
+    from transcription import optimize
     try:
         res = optimize(cfg)
     except Exception as exc:
@@ -135,7 +136,7 @@ def _stored(res) -> bool:
 
 
 def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
-    from transcription.checks import ConfigError
+    from core.checks import ConfigError
     from transcription.config import with_guess_from
     data = apply_overrides(task["data"], task["values"], task["base_bounds"])
     if task.get("guess_bytes") is not None:
@@ -183,7 +184,7 @@ def _solve_point(task: dict, parent: dict | None, out: dict, tmp: str) -> None:
     out.update(status=res.summary["status"], message=res.summary.get("message", ""),
                summary=res.summary, failure=None if res.summary["status"] in STORED else "problem")
     if res.summary["status"] in STORED:    # optimal, or qualified (acceptable, ...)
-        from transcription.solution import solution_bytes
+        from core.solution import solution_bytes
         out["solution"] = solution_bytes(res.solution)
         # The identity of what is stored (the warm run built its own problem).
         out["identity"] = point_identity(stored=res.solution.problem)
@@ -200,6 +201,6 @@ def _verify(out: dict, solution) -> None:
             raise KeyboardInterrupt
         out["verification"] = ver.to_dict()
     except Exception as exc:
-        from transcription import interrupt
+        from core import interrupt
         interrupt.check()
         out["verification"] = {"verdict": "error", "reason": f"{type(exc).__name__}: {exc}"}

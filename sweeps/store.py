@@ -19,7 +19,7 @@ import io
 import json
 import os
 
-from transcription.output import json_bytes, write_atomic
+from core.output import json_bytes, write_atomic
 from transcription.summary import STORED
 
 RESULT_COLUMNS = ["status", "J", "saving_percent", "period"]

@@ -22,7 +22,7 @@ def flat_run(tmp_path_factory):
     """(RunResult, path of the stored solution) of configs/flat_earth.yaml."""
     from transcription.config import load_config
     from transcription.run import solve
-    from transcription.solution import save_solution
+    from core.solution import save_solution
 
     cfg = load_config(FLAT_CONFIG)
     cfg.solver["print_level"] = 0

@@ -151,7 +151,7 @@ def test_a_warm_jump_to_a_thin_shear_layer_reaches_its_optimum(gliders, tmp_path
     """From the delta = 1/2 solution straight to delta = 1/64 on a coarse 40 x 4 mesh: the
     mesh is refined until its error meets the tolerance, and w0 is the thin layer's."""
     from transcription import optimize
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     save_solution(gliders[pattern].solution, str(tmp_path / "half.npz"))
     shutil.copy(os.path.join(CONFIGS, "problems", "glider.py"), tmp_path)
     cfg = {"problem": {"file": "glider.py",
@@ -173,7 +173,7 @@ def test_a_wrapped_arc_list_puts_a_pin_inside_an_arc(tmp_path, pumped):
     verifies with no switch condition at s = 0; auto finds the same wrapped list.  Without a
     pin such a list is refused."""
     from transcription import optimize
-    from transcription.checks import ConfigError
+    from core.checks import ConfigError
     from verify import verify_solution
     src = open(os.path.join(CONFIGS, "problems", "pumped_oscillator.py")).read()
     src = src.replace('bounds={"x1": [-5, 5], "x2": [-5, 5]})',
@@ -203,7 +203,7 @@ def test_a_wrapped_arc_list_puts_a_pin_inside_an_arc(tmp_path, pumped):
 
 def test_yaml_booleans_where_a_level_belongs_get_a_hint(tmp_path):
     from transcription import optimize
-    from transcription.checks import ConfigError
+    from core.checks import ConfigError
     shutil.copy(os.path.join(CONFIGS, "problems", "pumped_oscillator.py"), tmp_path)
     (tmp_path / "b.yaml").write_text("problem: {file: pumped_oscillator.py}\nphases: [on, off]\n"
                                      "bounds: {period: [2, 15]}\nguess: {period: 6}\n")

@@ -7,9 +7,9 @@ import subprocess
 
 import pytest
 
-from transcription.figure_workers import FigureWorkers
-from transcription.figures import orbit_figures
-from transcription.solution import load_solution, save_solution
+from core.figure_workers import FigureWorkers
+from transcription.figures import orbit_figures, share_orbit_figures
+from core.solution import load_solution, save_solution
 from .conftest import ROOT
 from .test_signals import PY, _message, signal_at
 
@@ -33,7 +33,7 @@ def test_the_processes_draw_the_files_the_command_would(oscillator_solution, tmp
     here = orbit_figures(sol, str(tmp_path / "here"))
     from transcription.analysis import problem_of
     with FigureWorkers(2) as workers:
-        workers.orbit(oscillator_solution, str(tmp_path / "there"), "", problem_of(sol))
+        share_orbit_figures(workers, oscillator_solution, str(tmp_path / "there"), "", problem_of(sol))
         report = workers.wait()
     assert report.errors == [] and report.missing == []
     assert sorted(map(os.path.basename, report.paths)) == sorted(map(os.path.basename, here))
@@ -48,7 +48,7 @@ def test_a_process_that_died_leaves_its_figures_to_the_command(oscillator_soluti
         for proc in workers._procs:
             os.kill(proc.pid, signal.SIGKILL)
             proc.join()
-        workers.orbit(oscillator_solution, str(tmp_path / "figs"), "", problem)
+        share_orbit_figures(workers, oscillator_solution, str(tmp_path / "figs"), "", problem)
         report = workers.wait()
     assert sorted(map(os.path.basename, report.paths)) == ["outputs.png", "phase_portrait.png",
                                                           "states.png"]
@@ -58,7 +58,7 @@ def test_a_figure_that_cannot_be_drawn_is_reported_not_raised(oscillator_solutio
     from transcription.analysis import problem_of
     problem = problem_of(load_solution(oscillator_solution))
     with FigureWorkers(1) as workers:
-        workers.orbit(str(tmp_path / "gone.npz"), str(tmp_path / "figs"), "", problem)
+        share_orbit_figures(workers, str(tmp_path / "gone.npz"), str(tmp_path / "figs"), "", problem)
         report = workers.wait()
     assert report.paths == [] and len(report.errors) == 1
     assert "gone.npz" in report.errors[0]

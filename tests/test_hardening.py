@@ -16,8 +16,8 @@ import yaml
 
 from problems import CruiseModel
 from transcription.cli import main as optimize_main
-from transcription.output import write_atomic
-from transcription.solution import load_solution, save_solution
+from core.output import write_atomic
+from core.solution import load_solution, save_solution
 from families.cli import main as family_main
 from verify.cli import main as verify_main
 from .conftest import FLAT_CONFIG, ROOT

@@ -11,7 +11,7 @@ import pytest
 
 from problems import ProblemSpec, build_problem
 from transcription.hessian import lagrangian_hessian
-from transcription.mesh import OrbitGrid, PhaseMesh
+from core.mesh import OrbitGrid, PhaseMesh
 from transcription.nlp import PeriodicCollocationNLP
 from .conftest import ROOT
 

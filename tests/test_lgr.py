@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from numpy.polynomial import legendre as L
 
-from transcription.lgr import (interpolation_matrix, lgr_differentiation_matrix, lgr_nodes,
+from core.lgr import (interpolation_matrix, lgr_differentiation_matrix, lgr_nodes,
                                state_points)
-from transcription.mesh import OrbitGrid, PhaseMesh
+from core.mesh import OrbitGrid, PhaseMesh
 
 
 def test_three_point_rule_matches_closed_form():

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from transcription.lgr import lgr_differentiation_matrix
-from transcription.mesh import OrbitGrid, PhaseMesh
+from core.lgr import lgr_differentiation_matrix
+from core.mesh import OrbitGrid, PhaseMesh
 
 
 def lgr_ivp_end_error(a: float, segments: int, N: int) -> float:

@@ -9,7 +9,7 @@ from transcription.analysis import problem_of
 from transcription.cli import main as optimize_main
 from transcription.config import load_config
 from transcription.run import solve
-from transcription.solution import load_solution, save_solution, write_atomic
+from core.solution import load_solution, save_solution, write_atomic
 from .conftest import FLAT_CONFIG
 
 

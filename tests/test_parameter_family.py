@@ -63,7 +63,7 @@ def test_every_member_in_zeta_is_the_semi_analytic_optimum(tmp_path):
     for row in rows:
         zeta = float(row["zeta"])
         sol_dir = out / "members" / row["index"]
-        from transcription.solution import load_solution
+        from core.solution import load_solution
         sol = load_solution(str(sol_dir / "solution.npz"))
         fun = lambda d: pumped_cost(d, **dict(PUMP, zeta=zeta))[0]
         best = minimize(fun, sol.durations, method="Nelder-Mead",

@@ -121,7 +121,7 @@ def test_direct_solution_of_the_oscillator_is_the_analytic_one(oscillator):
 
 def test_indirect_half_closes_the_oscillator_with_its_boundary_conditions(oscillator, tmp_path):
     res, _ = oscillator
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     from verify import verify_solution
     path = tmp_path / "solution.npz"
     save_solution(res.solution, str(path))
@@ -274,7 +274,7 @@ def test_problem_file_paths_and_bound_names_are_checked(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def soaring(tmp_path_factory):
     from transcription import optimize
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     res = optimize(os.path.join(CONFIGS, "dynamic_soaring.yaml"))
     path = tmp_path_factory.mktemp("soaring") / "solution.npz"
     save_solution(res.solution, str(path))
@@ -304,7 +304,7 @@ def test_verify_on_dynamic_soaring_says_what_it_can_conclude(tmp_path, capsys):
     # A coarser mesh than the config's (24 x 6, not refined): the test is of what verify
     # concludes, and its direct re-solves on this mesh and twice it cost a fifth.
     from transcription import optimize
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     data = yaml.safe_load(open(os.path.join(CONFIGS, "dynamic_soaring.yaml")))
     data["mesh"] = {"segments": 24, "degree": 6}
     data["problem"]["file"] = os.path.join(CONFIGS, "problems", "dynamic_soaring.py")

@@ -102,7 +102,7 @@ def test_the_implicit_control_solves_H_u_to_round_off_and_matches_the_direct_one
     H_uu = np.asarray(problem.control_hessian.map(r.size)(Y[:2], U, Y[2:], np.zeros((0, r.size)),
                                                           np.zeros((1, r.size))))
     assert np.max(np.abs(g)) < 1e-13 * np.max(np.abs(H_uu)) * max(1.0, np.max(np.abs(U)))
-    from transcription.mesh import interpolate_collocated
+    from core.mesh import interpolate_collocated
     U_direct = interpolate_collocated(sol.grid, sol.U, sol.durations, r)
     assert np.max(np.abs(U - U_direct)) < 1e-5 * np.ptp(U)
 

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 import yaml
 
-from transcription.solution import load_solution
+from core.solution import load_solution
 from .conftest import FLAT_CONFIG, ROOT
 
 PY = sys.executable
@@ -112,7 +112,7 @@ def soaring_solution(tmp_path_factory):
     """configs/dynamic_soaring.yaml solved (active constraints: verify's direct path)."""
     from transcription.config import load_config
     from transcription.run import solve
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     cfg = load_config(os.path.join(ROOT, "configs", "dynamic_soaring.yaml"))
     cfg.solver["print_level"] = 0
     path = tmp_path_factory.mktemp("soaring") / "solution.npz"

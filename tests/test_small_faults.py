@@ -14,8 +14,8 @@ import time
 import pytest
 import yaml
 
-from transcription import output
-from transcription.output import OutputError, check_output_dir, describe_write_failure, write_atomic
+from core import output
+from core.output import OutputError, check_output_dir, describe_write_failure, write_atomic
 from .conftest import FLAT_CONFIG, ROOT
 
 PUMPED = os.path.join(ROOT, "configs", "pumped_oscillator.yaml")
@@ -77,7 +77,7 @@ def test_a_write_cut_short_names_the_target_and_leaves_no_temporary_file(tmp_pat
     """The file-size limit (EFBIG, root too) fails the write itself, the way a full disk does."""
     target = tmp_path / "big.bin"
     code = ("import resource, sys\n"
-            "from transcription.output import write_atomic, describe_write_failure\n"
+            "from core.output import write_atomic, describe_write_failure\n"
             "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))\n"
             "try:\n"
             f"    write_atomic({str(target)!r}, b'x' * 100000)\n"
@@ -148,7 +148,7 @@ def test_a_dangling_out_link_is_named_with_its_target(tmp_path):
 
 KILLED_WRITER = """
 import os, sys, time
-from transcription import output
+from core import output
 def stuck_fsync(fd):
     print("writing", flush=True)
     time.sleep(600)
@@ -283,7 +283,7 @@ def test_a_segment_the_estimate_cannot_integrate_is_refined_not_a_crash(tmp_path
 
 def test_an_unknown_segment_error_splits_the_segment():
     import numpy as np
-    from transcription.mesh import OrbitGrid, PhaseMesh
+    from core.mesh import OrbitGrid, PhaseMesh
     from transcription.refine import RefinementSettings, refine
     grid = OrbitGrid((PhaseMesh.uniform(2, 4),))
     phases, changed = refine(grid, [float("inf"), 1e-9], RefinementSettings())

@@ -4,7 +4,7 @@ import pytest
 import yaml
 
 from transcription.config import load_config, parse_config
-from transcription.mesh import OrbitGrid, PhaseMesh
+from core.mesh import OrbitGrid, PhaseMesh
 from transcription.refine import RefinementSettings, refine
 from transcription.run import solve
 from transcription.structure import structure_from_switching

@@ -54,7 +54,7 @@ def header(out) -> list:
 
 def segments(out, pid="") -> list:
     """The segments of each arc of a stored solution (a point's, or the base run's)."""
-    from transcription.solution import load_solution
+    from core.solution import load_solution
     where = os.path.join(out, "points", pid) if pid else os.path.join(out, "base")
     return [len(ph.fractions) for ph in load_solution(os.path.join(where, "solution.npz")).grid.phases]
 
@@ -225,7 +225,7 @@ def test_a_warm_solve_that_raises_is_retried_cold_and_both_messages_are_kept(tmp
     cfg = load_sweep_config(str(forced_folder(tmp_path, [{"a": 1.0}])))
     real = transcription.optimize
     base = real(transcription.config.parse_config(cfg.run_data, cfg.base_path, cfg.base_dir))
-    from transcription.solution import solution_bytes
+    from core.solution import solution_bytes
 
     def optimize(run_cfg, **kw):
         if run_cfg.guess.source and run_cfg.guess.source.endswith("warm_start.npz"):
@@ -261,7 +261,7 @@ def test_a_qualified_warm_result_is_kept_when_the_cold_retry_fails(tmp_path, mon
     cfg = load_sweep_config(str(forced_folder(tmp_path, [{"a": 1.0}])))
     real = transcription.optimize
     base = real(transcription.config.parse_config(cfg.run_data, cfg.base_path, cfg.base_dir))
-    from transcription.solution import solution_bytes
+    from core.solution import solution_bytes
 
     def optimize(run_cfg, **kw):
         if run_cfg.guess.source and run_cfg.guess.source.endswith("warm_start.npz"):

@@ -256,7 +256,7 @@ def test_perturbed_input_is_reported_not_rubber_stamped(flat_run, tmp_path, caps
     """Costates flipped in sign.  Shooting either fails cleanly (exit 1), or converges to an
     extremal and verifies that orbit: here it finds the true optimum again, and the report
     says the verified orbit is not the stored one (the costates differ by 2 relative)."""
-    from transcription.solution import load_solution, save_solution
+    from core.solution import load_solution, save_solution
     sol = load_solution(flat_run[1])
     sol.lam = -sol.lam
     path = tmp_path / "flipped.npz"
@@ -286,7 +286,7 @@ def test_perturbed_input_is_reported_not_rubber_stamped(flat_run, tmp_path, caps
 def test_fixed_period_solution_is_verified_at_its_period(tmp_path, capsys):
     from transcription.config import load_config
     from transcription.run import solve
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     from .conftest import ROOT
     cfg = load_config(f"{ROOT}/configs/spherical_direct.yaml")
     cfg.solver["print_level"] = 0
@@ -324,7 +324,7 @@ def test_unstable_subsonic_orbit_is_closed_by_multiple_shooting(tmp_path, capsys
     import yaml
     from transcription.config import load_config, parse_config
     from transcription.run import solve
-    from transcription.solution import save_solution
+    from core.solution import save_solution
     from .conftest import FLAT_CONFIG
     data = yaml.safe_load(open(FLAT_CONFIG))
     data["bounds"] = {}

@@ -12,8 +12,8 @@ from functools import lru_cache
 import numpy as np
 
 from problems import OrbitView, PeriodicProblem, ProblemIdentityError, rebuild
-from .mesh import interpolate_collocated
-from .solution import OrbitSolution, orbit_end
+from core.mesh import interpolate_collocated
+from core.solution import OrbitSolution, orbit_end
 
 ModelIdentityError = ProblemIdentityError     # the name the commands catch
 
@@ -41,7 +41,7 @@ def problem_of(sol: OrbitSolution, what: str = "solution", problem_file: str | N
 def check_shapes(problem: PeriodicProblem, sol: OrbitSolution, what: str) -> None:
     """A stored solution whose arrays fit its problem (rows of states, controls and
     costates, the design parameters, the open ends, the arcs' levels)."""
-    from .solution import SolutionFileError
+    from core.solution import SolutionFileError
     n_open = sum(1 for n in problem.state_names if not problem.boundary[n].closes)
     rows = {"states": (sol.X.shape[0], problem.n_x), "controls": (sol.U.shape[0], problem.n_u),
             "costates": (sol.lam.shape[0], problem.n_x), "X_end": (sol.X_end.size, n_open)}

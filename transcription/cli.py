@@ -13,11 +13,11 @@ from __future__ import annotations
 import os
 import sys
 
-from . import interrupt
-from .cliutil import config_parser, run_config_command, run_interruptible
+from core import interrupt
+from core.cliutil import config_parser, run_config_command, run_interruptible
 from .config import ConfigError, load_config
-from .output import write_json
-from .solution import save_solution
+from core.output import write_json
+from core.solution import save_solution
 from .summary import QUALIFIED, is_stored
 
 EXIT_QUALIFIED = 3
@@ -89,7 +89,7 @@ def _main(argv) -> int:
                         help="add the optimal steady state and the pi-test at it to summary.json "
                              "(see `steady CONFIG`)")
     args = parser.parse_args(argv)
-    from .figure_workers import FigureWorkers
+    from core.figure_workers import FigureWorkers
     # Forked before the config is read: matplotlib loads while the problem is built and
     # solved (a config that turns the figures off, or bad input, just stops them).
     args.workers = None if args.no_plots else FigureWorkers.start()
@@ -173,15 +173,15 @@ def _figures(result, out: str, title: str, summary: dict, workers) -> list:
     """The figures of the stored solution (by the drawing processes, if there are any); one
     that cannot be drawn is a warning, never a failed run (the solution is already written)."""
     from .analysis import problem_of
-    from .figures import orbit_figures
+    from .figures import orbit_figures, share_orbit_figures
     fig_dir = os.path.join(out, "figures")
     print(f"drawing the figures in {fig_dir}", flush=True)
     try:
         if workers is None:
             paths, errors = orbit_figures(result.solution, fig_dir, title), []
         else:
-            workers.orbit(os.path.join(out, "solution.npz"), fig_dir, title,
-                          problem_of(result.solution))
+            share_orbit_figures(workers, os.path.join(out, "solution.npz"), fig_dir, title,
+                                problem_of(result.solution))
             report = workers.wait()
             paths, errors = report.paths, report.errors
     except (ArithmeticError, ValueError, RuntimeError, TypeError, IndexError) as exc:

@@ -13,7 +13,7 @@ from typing import Any
 from problems import ProblemError, ProblemSpec, build_problem
 from problems.loader import BUILTINS, default_parameters, load_module
 from problems.sources import provided_source
-from .checks import (BOOLEAN_HINT, ConfigError, check_bool, check_document, check_mapping, check_number,
+from core.checks import (BOOLEAN_HINT, ConfigError, check_bool, check_document, check_mapping, check_number,
                      check_pair, check_path, check_run_name, check_string, read_yaml, resolve_path)
 from .refine import RefinementSettings
 

@@ -8,10 +8,10 @@ import time
 
 import numpy as np
 
-from problems.cruise_figures import fixed_layout, pyplot, save_figure
-from . import interrupt
+from core.plotting import fixed_layout, pyplot, save_figure
+from core import interrupt
 from .analysis import problem_of, solution_view
-from .solution import OrbitSolution, load_solution
+from core.solution import OrbitSolution, load_solution
 
 OWN = "the problem's own figures"     # the unit of orbit_figures that is the problem's hook
 
@@ -134,3 +134,20 @@ def orbit_figures(sol: OrbitSolution, out_dir: str, title: str = "", units=None)
 
 def figures_from_file(solution_path: str, out_dir: str, title: str = "", units=None) -> list:
     return orbit_figures(load_solution(solution_path), out_dir, title, units)
+
+
+def unit_costs(problem) -> dict:
+    """Relative drawing cost of each figure of an orbit (measured: about 0.05 s a figure
+    and 0.05 s a panel; a problem's own set that is not named counts as four figures)."""
+    n = {"states.png": problem.n_x, "controls.png": problem.n_u,
+         "outputs.png": len(problem.output_names), "phase_portrait.png": 1}
+    costs = {name: 0.5 + n[name] for name in generic_names(problem)}
+    if problem.figures_hook is not None:
+        named = own_names(problem)
+        costs.update({name: 1.5 for name in named} if named else {OWN: 6.0})
+    return costs
+
+
+def share_orbit_figures(workers, solution_path: str, out_dir: str, title: str, problem) -> None:
+    """Send the figures of one stored orbit to the drawing processes (core.figure_workers)."""
+    workers.share(figures_from_file, (solution_path, out_dir, title), unit_costs(problem))

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import check_shapes
-from .checks import ConfigError
+from core.checks import ConfigError
 from .config import GuessConfig, RunConfig
-from .mesh import OrbitGrid, interpolate_collocated
+from core.mesh import OrbitGrid, interpolate_collocated
 from .nlp import Guess
-from .solution import OrbitSolution, SolutionFileError, load_solution, orbit_end  # noqa: F401
+from core.solution import OrbitSolution, SolutionFileError, load_solution, orbit_end  # noqa: F401
 
 
 def _midpoint(bounds, fallback: float = 0.0) -> float:

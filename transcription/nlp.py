@@ -26,8 +26,8 @@ import casadi as ca
 import numpy as np
 
 from problems import PeriodicProblem
-from .interrupt import check as check_interrupt
-from .mesh import OrbitGrid
+from core.interrupt import check as check_interrupt
+from core.mesh import OrbitGrid
 from .hessian import lagrangian_hessian
 from .scaling import Scaling, automatic_scaling, objective_scale
 

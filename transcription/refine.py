@@ -17,9 +17,9 @@ import casadi as ca
 import numpy as np
 from numpy.polynomial import legendre as npleg
 
-from .interrupt import check as check_interrupt
-from .lgr import interpolation_matrix, lgr_nodes, state_points
-from .mesh import OrbitGrid, PhaseMesh
+from core.interrupt import check as check_interrupt
+from core.lgr import interpolation_matrix, lgr_nodes, state_points
+from core.mesh import OrbitGrid, PhaseMesh
 
 
 DEFAULT_TOLERANCE = 1e-6

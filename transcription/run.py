@@ -16,10 +16,10 @@ import numpy as np
 from problems import identity
 from .config import RunConfig
 from .guess import build_guess, guess_from_solution, initial_guess, merged_bounds
-from .mesh import OrbitGrid, PhaseMesh
+from core.mesh import OrbitGrid, PhaseMesh
 from .nlp import HOMOTOPY_MU, Guess, NLPResult, PeriodicCollocationNLP
 from .refine import refine, segment_errors
-from .solution import OrbitSolution, orbit_end
+from core.solution import OrbitSolution, orbit_end
 from .structure import rotated_guess, structure_from_solution
 from .summary import (degenerate_reasons, arcs_at_floor, make_summary, orbit_scale, period_bounds,
                       qualifications, run_status)

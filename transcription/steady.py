@@ -177,7 +177,7 @@ def steady_guess(cfg) -> dict:
     guess picks the point of a continuum."""
     import dataclasses
     from .guess import build_guess, merged_bounds
-    from .mesh import OrbitGrid, PhaseMesh
+    from core.mesh import OrbitGrid, PhaseMesh
     pr = cfg.problem
     cfg = dataclasses.replace(cfg, guess=dataclasses.replace(cfg.guess, steady=False))
     levels = cfg.levels if cfg.phases else [pr.extreme_levels[1]] if pr.switched else [""]
@@ -223,7 +223,7 @@ def steady_orbit_guess(cfg, grid, levels: list, bounds: dict, size: float = 0.05
     Re(G(i w) B v e^{i w s}) is scaled so that the state that moves most relative to its
     size moves by `size` of it.  The switched symbol's share of the period is its steady
     value's place between its lowest and highest level."""
-    from .checks import ConfigError
+    from core.checks import ConfigError
     from .nlp import Guess
     from .pi_test import control_scales, linearization, pi_test
     pr = cfg.problem

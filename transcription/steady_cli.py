@@ -12,9 +12,9 @@ from __future__ import annotations
 import os
 import sys
 
-from .cliutil import config_parser, run_config_command, run_interruptible
+from core.cliutil import config_parser, run_config_command, run_interruptible
 from .config import load_config
-from .output import write_json
+from core.output import write_json
 from .steady import optimal_steady_state, steady_applicability, steady_guess, steady_report
 
 
@@ -105,7 +105,7 @@ def _run_line(cfg, out: str, args) -> int:
     import csv
     import io
     import numpy as np
-    from .output import write_atomic
+    from core.output import write_atomic
     state, lo, hi, n = args.line
     try:
         if state not in cfg.problem.state_names:
@@ -135,7 +135,7 @@ def _run_line(cfg, out: str, args) -> int:
 
 
 def _line_figure(rows: list, state: str, out_dir: str, title: str) -> str:
-    from problems.cruise_figures import finish_axes, pyplot
+    from core.plotting import finish_axes, pyplot
     plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     ok = [r for r in rows if r["status"] == "optimal"]
@@ -148,7 +148,7 @@ def _line_figure(rows: list, state: str, out_dir: str, title: str) -> str:
 
 
 def _figure(rep: dict, out_dir: str, title: str) -> str:
-    from problems.cruise_figures import finish_axes, pyplot
+    from core.plotting import finish_axes, pyplot
     plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
     t = rep["pi_test"]

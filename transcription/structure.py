@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mesh import OrbitGrid, interpolate_collocated
+from core.mesh import OrbitGrid, interpolate_collocated
 from .nlp import Guess, NLPResult
 
 
@@ -99,7 +99,7 @@ def locate_switches(grid: OrbitGrid, durations, H_T: np.ndarray, low: str = "min
     Returns a list of (range, level after the switch, how it was located,
     index of the grid point before it).
     """
-    from problems.roots import brent_root
+    from core.roots import brent_root
 
     durations = np.asarray(durations, float)
     r = grid.ranges(durations)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import diagnostics, expected_H, solution_view
-from .solution import OrbitSolution, orbit_end
+from core.solution import OrbitSolution, orbit_end
 
 QUALIFIED = ("acceptable", "mesh_too_coarse", "at_bound")
 STORED = ("optimal",) + QUALIFIED

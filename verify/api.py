@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from transcription.analysis import diagnostics, expected_H, problem_of
-from transcription.solution import OrbitSolution, load_solution
+from core.solution import OrbitSolution, load_solution
 from .compare import direct_vs_indirect
 from .hamiltonian import HamiltonianSystem
 from .second_variation import solution_second_variation
@@ -29,8 +29,8 @@ DEFAULT_NODES = 8          # multiple-shooting nodes per arc when single shootin
 
 def direct_nodes(sol: OrbitSolution, K: int, problem) -> np.ndarray:
     """y at K equally spaced nodes of every arc of a stored solution, shape (P*K, n_y)."""
-    from transcription.solution import orbit_end
-    from transcription.mesh import interpolate_collocated
+    from core.solution import orbit_end
+    from core.mesh import interpolate_collocated
     starts = np.concatenate([[0.0], np.cumsum(sol.durations)])
     r = np.concatenate([starts[k] + sol.durations[k] * np.arange(K) / K
                         for k in range(len(sol.durations))])
@@ -113,7 +113,7 @@ def close_orbit(hs: HamiltonianSystem, sol: OrbitSolution, fixed: bool, nodes: i
 
 def _interrupted(shot: ShootingResult) -> Verification:
     """What is known when Ctrl-C stops the tests: the closed orbit, no verdict."""
-    from transcription import interrupt
+    from core import interrupt
     o = shot.orbit
     report = {"converged": True, "interrupted": True, "message": shot.message,
               "shooting_history": shot.history, "shooting_iterations": shot.iterations,
@@ -239,7 +239,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         The solution's problem, already rebuilt (transcription.analysis.problem_of, with the
         user's --problem or --trust-source); by default it is rebuilt here.
 
-    Ctrl-C or SIGTERM (transcription.interrupt) after the orbit is closed returns the
+    Ctrl-C or SIGTERM (core.interrupt) after the orbit is closed returns the
     shooting result without the tests, with report["interrupted"] set.
 
     Raises SolutionFileError or ProblemIdentityError for a file that cannot be read or

@@ -14,10 +14,10 @@ import sys
 
 import numpy as np
 
-from transcription import interrupt
-from transcription.cliutil import OneLineParser, run_interruptible
-from transcription.output import OutputError, check_output_file, describe_write_failure, write_json
-from transcription.solution import SolutionFileError, load_solution
+from core import interrupt
+from core.cliutil import OneLineParser, run_interruptible
+from core.output import OutputError, check_output_file, describe_write_failure, write_json
+from core.solution import SolutionFileError, load_solution
 
 
 def _fmt(v, spec=".3e"):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from transcription.solution import OrbitSolution
+from core.solution import OrbitSolution
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit
@@ -63,7 +63,7 @@ def direct_vs_indirect(hs: HamiltonianSystem, sol: OrbitSolution, orbit: Orbit,
     p = sol.grid.phase_index
     r_nodes_i = si[p] + (r_nodes_d - sd[p]) * orbit.durations[p] / sol.durations[p]
     Y, Yn = indirect_at(hs, orbit, r, r_nodes_i, dense=dense)
-    from transcription.solution import orbit_end
+    from core.solution import orbit_end
     pr = hs.problem
     n_x, n = pr.n_x, hs.n_x
     Xd = sol.grid.interpolate(sol.X, sol.durations, to_direct(r), end=orbit_end(pr, sol))

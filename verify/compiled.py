@@ -214,7 +214,7 @@ class CompiledDop853:
 
     def integrate(self, y0, T: float, L: float, rtol: float, atol: float, dense: bool = False):
         """(y(L), number of right-hand-side evaluations, DenseSolution or None)."""
-        from transcription.interrupt import check
+        from core.interrupt import check
         check()
         y0 = np.ascontiguousarray(y0, dtype=np.float64)
         y_end = np.empty(self.n)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from transcription.interrupt import check as check_interrupt
+from core.interrupt import check as check_interrupt
 from .hamiltonian import HamiltonianSystem
 
 DEFAULT_RTOL = 3e-14

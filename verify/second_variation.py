@@ -19,8 +19,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from transcription import interrupt
-from transcription.mesh import OrbitGrid, PhaseMesh
+from core import interrupt
+from core.mesh import OrbitGrid, PhaseMesh
 from transcription.nlp import PeriodicCollocationNLP
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem

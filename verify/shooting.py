@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from transcription.interrupt import check as check_interrupt
+from core.interrupt import check as check_interrupt
 from .boundary import boundary_conditions
 from .flow import integrate_arc
 from .hamiltonian import HamiltonianSystem

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from problems import identity
-from transcription.mesh import OrbitGrid, PhaseMesh
-from transcription.solution import OrbitSolution
+from core.mesh import OrbitGrid, PhaseMesh
+from core.solution import OrbitSolution
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
 from .shooting import Orbit

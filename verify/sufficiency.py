@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from transcription.interrupt import check as check_interrupt
+from core.interrupt import check as check_interrupt
 from .boundary import boundary_conditions
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem

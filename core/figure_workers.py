@@ -3,8 +3,9 @@
 matplotlib costs half a second to import on a small machine and about 0.1 s a figure, more
 than a whole small solve.  So a command that draws figures forks its drawing processes when
 it starts (`FigureWorkers.start`): they import matplotlib while the parent solves, and each
-draws a share of the figures of every stored result sent to it (`orbit`, `family`).  The
-command still ends only when every figure is written (`wait`).
+draws a share of the figures sent to it: a drawing function, named by reference (it is
+imported in the drawing process), with its arguments (`share`, `submit`).  The command still
+ends only when every figure is written (`wait`).
 
 Signals: a child inherits the command's recording handler, so Ctrl-C at the terminal (which
 reaches the whole process group) stops it between two figures, and a signal sent to the
@@ -23,8 +24,6 @@ from multiprocessing.connection import wait as wait_for
 
 from . import interrupt
 
-from .figures import OWN
-
 
 @dataclass
 class FigureReport:
@@ -36,22 +35,24 @@ class FigureReport:
     errors: list = field(default_factory=list)
 
 
-def _draw(job: tuple) -> dict:
-    kind = job[0]
+@dataclass
+class Job:
+    """A call `draw(*args, units=units)` (units None: all of them) and what is missing if it
+    is never made: the units, or a name for the whole set."""
+    draw: object
+    args: tuple
+    units: list | None
+    missing: list
+
+
+def _draw(job: Job) -> dict:
     try:
-        if kind == "orbit":
-            from .figures import figures_from_file
-            _, solution_path, out_dir, title, units = job
-            paths = figures_from_file(solution_path, out_dir, title, units=units)
-        else:
-            from families.figures import family_figures
-            _, family_npz, summary_json, out_dir = job
-            paths = family_figures(family_npz, summary_json, out_dir)
-        return {"paths": paths}
+        kwargs = {} if job.units is None else {"units": job.units}
+        return {"paths": list(job.draw(*job.args, **kwargs))}
     except KeyboardInterrupt as exc:
         return {"paths": [], "interrupted": True,
                 "written": getattr(exc, "figures_written", []),
-                "missing": getattr(exc, "figures_missing", ["the figures"])}
+                "missing": getattr(exc, "figures_missing", job.missing)}
     except (ArithmeticError, ValueError, RuntimeError, TypeError, IndexError, KeyError,
             OSError) as exc:
         return {"paths": [], "error": f"{type(exc).__name__}: {exc}"}
@@ -59,7 +60,7 @@ def _draw(job: tuple) -> dict:
 
 def _warm_up() -> None:
     """Import matplotlib and load its font while the parent computes."""
-    from problems.cruise_figures import pyplot
+    from core.plotting import pyplot
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(2, 2))
     ax.set_title("0.5")
@@ -86,21 +87,7 @@ def _serve(conn) -> None:
             conn.send(_draw(job))
     except KeyboardInterrupt:         # a signal while idle or warming up: nothing more is drawn
         for job in _jobs(conn):
-            conn.send({"paths": [], "interrupted": True, "written": [],
-                       "missing": list(job[4]) if job[0] == "orbit" else ["the family figures"]})
-
-
-def _unit_costs(problem) -> dict:
-    """Relative drawing cost of each figure of an orbit (measured: about 0.05 s a figure
-    and 0.05 s a panel; a problem's own set that is not named counts as four figures)."""
-    from .figures import generic_names, own_names
-    n = {"states.png": problem.n_x, "controls.png": problem.n_u,
-         "outputs.png": len(problem.output_names), "phase_portrait.png": 1}
-    costs = {name: 0.5 + n[name] for name in generic_names(problem)}
-    if problem.figures_hook is not None:
-        named = own_names(problem)
-        costs.update({name: 1.5 for name in named} if named else {OWN: 6.0})
-    return costs
+            conn.send({"paths": [], "interrupted": True, "written": [], "missing": list(job.missing)})
 
 
 class FigureWorkers:
@@ -132,22 +119,27 @@ class FigureWorkers:
         except OSError:
             return None
 
-    def orbit(self, solution_path: str, out_dir: str, title: str, problem) -> None:
-        """Share the figures of one stored orbit among the processes (largest first)."""
-        costs = _unit_costs(problem)
+    def share(self, draw, args: tuple, costs: dict) -> None:
+        """Share the units of one figure set (file names with their relative drawing costs)
+        among the processes, largest first; each process draws its units in `costs`'s order."""
         shares = [[] for _ in self._conns]
         load = list(self._load)
         for unit in sorted(costs, key=costs.get, reverse=True):
             i = min(range(len(shares)), key=load.__getitem__)
             shares[i].append(unit)
             load[i] += costs[unit]
-        order = list(costs)           # the generic order inside each share
+        order = list(costs)
         for i, share in enumerate(shares):
             if share:
-                self._send_to(i, ("orbit", solution_path, out_dir, title,
-                                  sorted(share, key=order.index)), sum(costs[u] for u in share))
+                units = sorted(share, key=order.index)
+                self._send_to(i, Job(draw, tuple(args), units, units), sum(costs[u] for u in share))
 
-    def _send_to(self, i: int, job: tuple, cost: float) -> None:
+    def submit(self, draw, args: tuple, cost: float, missing: list) -> None:
+        """One call drawn whole by the least loaded process."""
+        i = min(range(len(self._conns)), key=self._load.__getitem__)
+        self._send_to(i, Job(draw, tuple(args), None, list(missing)), cost)
+
+    def _send_to(self, i: int, job: Job, cost: float) -> None:
         self._load[i] += cost
         self._used = True
         try:
@@ -155,10 +147,6 @@ class FigureWorkers:
             self._pending[self._conns[i]].append(job)
         except (OSError, EOFError):
             self._local.append(job)
-
-    def family(self, family_npz: str, summary_json: str, out_dir: str) -> None:
-        i = min(range(len(self._conns)), key=self._load.__getitem__)
-        self._send_to(i, ("family", family_npz, summary_json, out_dir), 4.0)
 
     def _forward_signal(self) -> None:
         if self._forwarded:
@@ -198,7 +186,7 @@ class FigureWorkers:
         return report
 
     @staticmethod
-    def _merge(report: FigureReport, job: tuple, result: dict) -> bool:
+    def _merge(report: FigureReport, job: Job, result: dict) -> bool:
         report.paths += result["paths"]
         report.written += [os.path.basename(p) for p in result["paths"]] + result.get("written", [])
         report.missing += result.get("missing", [])

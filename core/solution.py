@@ -239,7 +239,7 @@ def _read_phases(z: CheckedNpz, meshes: list, path: str) -> tuple:
 
 def load_solution(path: str) -> OrbitSolution:
     """Read a stored solution; raise SolutionFileError with a one-line reason.  Every
-    array's declared shape is checked before it is read (transcription/npzfile.py), and
+    array's declared shape is checked before it is read (core/npzfile.py), and
     nothing in the file is executed."""
     with _open_checked(path) as z:
         try:
