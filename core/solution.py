@@ -19,7 +19,9 @@ from .mesh import OrbitGrid, PhaseMesh
 from .npzfile import CheckedNpz, NpzError
 from .output import npz_bytes, write_atomic  # noqa: F401  (write_atomic re-exported: the one atomic writer)
 
-FORMAT_NAME = "periodic-cruise-solution"
+FORMAT_NAME = "periodic-solution"
+# The name files written before the tool was generic carry; they are read the same way.
+LEGACY_FORMAT_NAMES = ("periodic-cruise-solution",)
 FORMAT_VERSION = 3     # 2: the model's identity; 3: any PeriodicProblem (levels, design, X_end)
 
 
@@ -176,11 +178,11 @@ def _open_checked(path: str) -> CheckedNpz:
 
 def _check_format(z: CheckedNpz, path: str) -> None:
     try:
-        foreign = z.text("format") != FORMAT_NAME
+        foreign = z.text("format") not in (FORMAT_NAME,) + LEGACY_FORMAT_NAMES
     except (KeyError, NpzError):
         foreign = True
     if foreign:
-        raise SolutionFileError(f"{path}: not a periodic-cruise solution (key 'format' missing or foreign)")
+        raise SolutionFileError(f"{path}: not a stored periodic orbit (key 'format' missing or foreign)")
     try:
         version = int(z.scalar("format_version", "iu"))
     except (KeyError, NpzError):

@@ -204,7 +204,7 @@ class KKTCurve:
 def _member_from_kkt(curve: KKTCurve, z, lam_A, u, index: int, ds: float, iterations: int):
     """A ParameterMember (status stationary) from a KKT point of the curve."""
     from transcription.run import solution_of
-    from .parameter import ParameterMember
+    from .members import ParameterMember
     fz, fg, _, nlp, cfg = curve.functions(u)
     lam_g = np.zeros(curve.bounds[2].size)
     lam_g[curve.A] = lam_A
@@ -220,7 +220,7 @@ def _member_from_kkt(curve: KKTCurve, z, lam_A, u, index: int, ds: float, iterat
                       stats={"period_fixed": bool(period_fixed), "active_bounds": res.active_bounds,
                              "iterations": iterations, "guess": "pseudo-arclength"})
     design = {n: float(v) for n, v in zip(cfg.problem.design_names, res.p)}
-    from .parameter import structure_of
+    from .members import structure_of
     structure = structure_of({"structure": [{"level": lv} for lv in curve.levels],
                               "active_bounds": res.active_bounds})
     return ParameterMember(index, float(curve.value_of(u)), float(f), float(np.sum(res.durations)),

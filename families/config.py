@@ -8,9 +8,9 @@ from core.checks import (ConfigError, check_bool, check_document, check_mapping,
                                   check_pair, check_path, check_run_name, check_string, read_yaml)
 from .continuation import ContinuationSettings
 
-# decreasing/increasing refer to the family label; the _mach names are the cruise's.
-DIRECTIONS = {"decreasing": (-1,), "increasing": (1,), "both": (-1, 1),
-              "decreasing_mach": (-1,), "increasing_mach": (1,)}
+# decreasing/increasing refer to the family label; a problem's label_key may follow them
+# (increasing_<key>), checked with the problem (check_problem_words).
+DIRECTIONS = {"decreasing": (-1,), "increasing": (1,), "both": (-1, 1)}
 TOP_KEYS = {"name", "start", "continuation", "limits", "tests", "crossings", "output", "integrator"}
 START_KEYS = {"solution", "config", "H", "fix", "period_doubling", "event", "epsilon"}
 
@@ -99,7 +99,9 @@ def _settings(src, data) -> tuple:
         raise ConfigError(src, f"continuation.{extra[0]}", "continuation.parameter with it (a "
                           "family of extremals has direction, step, min_step, max_step, members)",
                           c[extra[0]])
-    direction = check_string(src, "continuation.direction", c.get("direction", "both"), list(DIRECTIONS))
+    direction, words = _direction(src, c.get("direction", "both")), {}
+    if direction not in DIRECTIONS:
+        direction, words["continuation.direction"] = direction.split("_", 1)
     st = ContinuationSettings()
     for k in ("step", "min_step", "max_step"):
         if k in c:
@@ -108,16 +110,40 @@ def _settings(src, data) -> tuple:
         st.max_members = check_number(src, "continuation.members", c["members"], positive=True, integer=True)
     if not st.min_step <= st.step <= st.max_step:
         raise ConfigError(src, "continuation.step", "min_step <= step <= max_step", st.step)
-    lim = check_mapping(src, "limits", data.get("limits"), {"label", "mach", "H"})
-    if "label" in lim and "mach" in lim:
-        raise ConfigError(src, "limits", "limits.label or limits.mach (the cruise's label), not both",
-                          show_got=False)
-    for k in ("label", "mach"):
+    lim = data.get("limits") or {}
+    own = sorted(set(lim) - {"label", "H"}) if isinstance(lim, dict) else []
+    lim = check_mapping(src, "limits", data.get("limits"), {"label", "H"} | set(own[:1]))
+    if own and "label" in lim:
+        raise ConfigError(src, "limits", f"limits.label or limits.{own[0]} (the problem's name "
+                          "for its label), not both", show_got=False)
+    for k in ["label"] + own[:1]:
         if k in lim:
             st.label_range = check_pair(src, f"limits.{k}", lim[k])
+    if own:
+        words[f"limits.{own[0]}"] = own[0]
     if "H" in lim:
         st.H_range = check_pair(src, "limits.H", lim["H"])
+    st.label_words = words
     return DIRECTIONS[direction], st
+
+
+def _direction(src, value) -> str:
+    """both, increasing or decreasing, or increasing_<word> / decreasing_<word> with the
+    problem's own word for its label (checked with the problem: check_label_words)."""
+    if isinstance(value, str) and value.split("_", 1)[0] in ("increasing", "decreasing") \
+            and value.count("_") >= 1 and value.split("_", 1)[1].isidentifier():
+        return value
+    return check_string(src, "continuation.direction", value, list(DIRECTIONS))
+
+
+def check_label_words(src, settings, problem) -> None:
+    """The problem's own words for its family label that the config used (limits.<word>,
+    direction increasing_<word>) are the problem's label_key."""
+    for key, word in getattr(settings, "label_words", {}).items():
+        if word != problem.label_key:
+            expected = (f"the problem's word for its label, {problem.label_key!r}"
+                        if problem.label_key else "label (the problem names no word of its own)")
+            raise ConfigError(src, key, expected, word)
 
 
 def load_family_config(path: str) -> FamilyConfig:

@@ -68,6 +68,7 @@ class ContinuationSettings:
     label_range: tuple = (-np.inf, np.inf)
     H_range: tuple = (-np.inf, np.inf)
     direction: int = -1               # sign of d(label)/ds on the first step
+    label_words: dict = field(default_factory=dict)   # config key -> the problem's word used
     tol: float = 1e-12
     max_newton: int = 6
     # (index, value): the phase of a single-arc family, held at y_k(0) = value for every member

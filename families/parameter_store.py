@@ -14,7 +14,7 @@ from problems import identity
 from core.output import json_bytes, npz_bytes, write_atomic
 from core.solution import save_solution
 
-PARAMETER_FAMILY_FORMAT = "periodic-cruise-parameter-family"
+PARAMETER_FAMILY_FORMAT = "periodic-parameter-family"
 PARAMETER_FAMILY_VERSION = 1
 
 

@@ -13,64 +13,10 @@ from verify.api import close_orbit, system_for
 from verify.hamiltonian import HamiltonianSystem
 from verify.shooting import Orbit, shoot
 from verify.sufficiency import verify_orbit
-from .config import FamilyConfig
+from .config import FamilyConfig, check_label_words
+from .result import FAMILY_FORMAT, FAMILY_VERSION, LEGACY_FAMILY_FORMATS, Crossing, FamilyResult  # noqa: F401
 from .continuation import (ContinuationSettings, Member, continue_family, fixed_H_system, label_name,
                            member_look, numeric_extras)
-
-FAMILY_FORMAT = "periodic-cruise-family"
-FAMILY_VERSION = 2     # 2: any problem (label, levels, problem identity)
-
-
-@dataclass
-class Crossing:
-    """A free-period (H = J) orbit of the family, verified."""
-
-    index: int
-    orbit: Orbit
-    report: dict
-    between: tuple
-    label: float
-    extras: dict = field(default_factory=dict)
-
-    def as_dict(self, label: str) -> dict:
-        out = {label: self.label, "label": self.label, "J": self.orbit.J, "H": self.orbit.H,
-               "period": self.orbit.period,
-               "switch_ranges": [float(v) for v in self.orbit.switch_ranges],
-               "verdict": self.report["verdict"], "reason": self.report["reason"],
-               "between_members": list(self.between), "eigenvalues": self.report.get("eigenvalues"),
-               "switch_curvature": [c["J_riri"] for c in self.report.get("switch_curvature", [])],
-               "riccati_bounded": self.report["conditions"].get("riccati", {}).get("pass"),
-               "closure": self.report["closure"]}
-        out.update(self.extras)
-        return out
-
-
-@dataclass
-class FamilyResult:
-    """A traced family: its members in order along the family, events, branch stops, the
-    verified H = J crossings.  `complete` is False for a run that was interrupted or failed."""
-
-    hs: HamiltonianSystem | None
-    levels: list
-    members: list
-    events: list
-    stops: list
-    level_values: np.ndarray | None
-    crossings: list
-    failed_crossings: list
-    start_solution: object
-    complete: bool
-    seconds: float
-
-    @property
-    def label(self) -> str:
-        return label_name(self.hs.problem) if self.hs is not None else "label"
-
-    def to_dict(self) -> dict:
-        """The family summary (what summary.json holds)."""
-        from .store import family_summary
-        return family_summary(self)
-
 
 def period_doubling_start(cfg: FamilyConfig, log=print):
     """The first two-period orbit next to a period-doubling point of a stored family."""
@@ -83,6 +29,7 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
     except ProblemIdentityError as exc:
         raise ConfigError(cfg.path, "start.period_doubling", "a family of a problem this program "
                           "builds", str(exc)) from None
+    check_label_words(cfg.path, cfg.settings, problem)
     if cfg.pd_event >= len(events):
         raise ConfigError(cfg.path, "start.event", f"an index below {len(events)} (the family's "
                           "period-doubling points)", cfg.pd_event)
@@ -118,7 +65,7 @@ def _read_family_file(cfg: FamilyConfig, path: str) -> tuple:
                                   "this version of family", f"{path}: {why}")
     try:
         with CheckedNpz(path) as z:     # headers checked first: bounded, passive data
-            if z.text("format") != FAMILY_FORMAT or int(z.scalar("format_version", "iu")) != FAMILY_VERSION:
+            if z.text("format") not in (FAMILY_FORMAT,) + LEGACY_FAMILY_FORMATS or int(z.scalar("format_version", "iu")) != FAMILY_VERSION:
                 raise bad("another format or version")
             ident = json.loads(z.text("problem_json"))
             events = [e for e in json.loads(z.text("events_json"))
@@ -181,6 +128,7 @@ def start_orbit(cfg: FamilyConfig, log=print):
                              cfg.trust_source)
     except (ProblemIdentityError, SolutionFileError) as exc:
         raise ConfigError(cfg.path, key, "a solution of a problem this program builds", str(exc)) from None
+    check_label_words(cfg.path, cfg.settings, problem)
     if sol.stats.get("active_bounds"):
         raise ConfigError(cfg.path, key, "an orbit with no active constraint (continuation shoots "
                           "on the unconstrained Hamiltonian system)", sol.stats["active_bounds"])

@@ -13,7 +13,7 @@ from core.output import json_bytes, npz_bytes, write_atomic
 from core.solution import save_solution
 from verify.store import orbit_to_solution
 from .continuation import Member, member_look, numeric_extras
-from .run import FAMILY_FORMAT, FAMILY_VERSION, FamilyResult
+from .result import FAMILY_FORMAT, FAMILY_VERSION, FamilyResult
 
 
 def member_extras(run: FamilyResult, m: Member) -> dict:

@@ -1,6 +1,6 @@
 """The builtin `cruise` problem: the paper's vehicle as a PeriodicProblem.
 
-The physics is CruiseModel (vehicle.py, Eqs. 17-27); this module wraps it in
+The physics is CruiseModel (cruise_vehicle.py, Eqs. 17-27); this module wraps it in
 the generic problem class and adds what only this problem knows, through the
 class's hooks: the steady-cruise reference and the saving, the peak-altitude
 Mach number (the paper's family label), the paper's Figs. 3-6 and the
@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .parameters import VehicleParameters
+from .cruise_parameters import VehicleParameters
 from .periodic import OrbitView, PeriodicProblem
-from .vehicle import EARTH_MODELS, CruiseModel
+from .cruise_vehicle import EARTH_MODELS, CruiseModel
+from .cruise_steady import SteadyCruise, flat_steady_cost, steady_cruise, steady_cruise_at_energy  # noqa: F401  (the cruise's public names)
 
 PARAMETERS = VehicleParameters().as_dict()
 OPTIONS = {"earth": EARTH_MODELS}
@@ -44,7 +45,8 @@ def problem_of(vehicle: CruiseModel) -> PeriodicProblem:
         figures=_figures_hook(vehicle),
         family_label=("peak_altitude_mach", peak_altitude_mach),
         guess=lambda settings, levels: steady_guess(vehicle, settings, levels),
-        guess_keys=GUESS_KEYS,
+        guess_keys=GUESS_KEYS, guess_check=check_guess, summary_lines=summary_lines,
+        level_key="thrust", label_key="mach",
         family_figures=lambda d, summary, out_dir: cruise_family_figures(vehicle, d, summary, out_dir),
         description=f"Speyer, Dannemiller and Walker's periodic cruise, {vehicle.earth} Earth")
     problem.vehicle = vehicle
@@ -84,7 +86,7 @@ def steady_reference(vehicle: CruiseModel, min_energy_bar: float) -> float:
     paper's 1.83 lb/ft).  Spherical Earth: the best steady cruise at the
     orbit's minimum specific energy (the reference of the paper's Fig. 8).
     """
-    from .steady import flat_steady_cost, steady_cruise_at_energy
+    from .cruise_steady import flat_steady_cost, steady_cruise_at_energy
     if vehicle.earth == "flat":
         return flat_steady_cost(vehicle)
     return steady_cruise_at_energy(vehicle, min_energy_bar).J
@@ -112,6 +114,33 @@ def cruise_summary(vehicle: CruiseModel, view: OrbitView) -> dict:
     return out
 
 
+def check_guess(settings: dict) -> list:
+    """The guess keys whose values steady_guess cannot use: (key, expected, value)."""
+    bad = []
+    if "mach" in settings and not settings["mach"] > 0:
+        bad.append(("mach", "a positive number", settings["mach"]))
+    if "amplitude" in settings and settings["amplitude"] < 0:
+        bad.append(("amplitude", "a non-negative number", settings["amplitude"]))
+    if "thrust_fraction" in settings and not 0 < settings["thrust_fraction"] < 1:
+        bad.append(("thrust_fraction", "a number in (0, 1)", settings["thrust_fraction"]))
+    return bad
+
+
+def summary_lines(s: dict) -> list:
+    """What `optimize` prints of cruise_summary's values."""
+    lines = []
+    if "J_steady" in s:
+        lines.append(f"J_steady            {s['J_steady']:.12g}   (steady cruise)")
+    if "saving_percent" in s:
+        lines.append(f"saving              {s['saving_percent']:.4f} %")
+    if "peak_altitude_mach" in s:
+        lines.append(f"peak-altitude Mach  {s['peak_altitude_mach']:.6g}")
+    if "lambda_M_range" in s:
+        lo, hi = s["lambda_M_range"]
+        lines.append(f"lambda_M range      [{lo:.5g}, {hi:.5g}]")
+    return lines
+
+
 def steady_guess(vehicle: CruiseModel, settings: dict, levels: list):
     """A guess built around the optimal steady cruise at Mach `mach`.
 
@@ -123,7 +152,7 @@ def steady_guess(vehicle: CruiseModel, settings: dict, levels: list):
     Returns (durations, states(s), controls(s), fraction of the period on the
     highest level).  settings["detection"] puts the crest of the guess at s = 0.
     """
-    from .steady import steady_cruise
+    from .cruise_steady import steady_cruise
     g = dict(GUESS_DEFAULTS, **settings)
     if g.pop("detection", False):
         # The structure detection fixes the phase by holding the fastest-changing state at

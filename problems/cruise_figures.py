@@ -11,7 +11,7 @@ import numpy as np
 
 from core.plotting import finish_axes, fixed_layout, pyplot, save_figure
 from .periodic import OrbitView
-from .vehicle import CruiseModel
+from .cruise_vehicle import CruiseModel
 
 
 def phase_curves(vehicle: CruiseModel, view: OrbitView) -> dict:

@@ -24,7 +24,9 @@ from dataclasses import dataclass, field
 from . import sources
 from .periodic import PeriodicProblem
 
+# The registry of builtin problems, and the one a config without a problem section runs.
 BUILTINS = {"cruise": "problems.cruise"}
+DEFAULT_BUILTIN = "cruise"
 
 
 class ProblemError(ValueError):

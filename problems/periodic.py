@@ -179,6 +179,15 @@ class PeriodicProblem:
         -> list of paths.
     guess_keys : iterable of str
         The extra `guess:` keys the guess hook understands.
+    guess_check : callable, optional
+        guess_check(settings) -> list of (key, expected, value) for the guess keys whose
+        values the guess hook cannot use (the config reports the first).
+    summary_lines : callable, optional
+        summary_lines(summary) -> lines that `optimize` prints for the summary hook's values.
+    level_key, label_key : str, optional
+        The problem's own names in a config: a phase may give its level as {level_key: ...};
+        a family's `limits` may bound the label as `label_key`, and `direction` may say
+        increasing_<label_key> or decreasing_<label_key>.
     forcing_period : float, optional
         The period of a forced problem's forcing (the run's period is held there).
     """
@@ -187,7 +196,8 @@ class PeriodicProblem:
                  running_cost=0, mayer=0, design=None, boundary=None, path=None, outputs=None,
                  period=None, bounds=None, summary=None, figures=None, family_label=None,
                  guess=None, guess_keys=(), family_figures=None, description="",
-                 forcing_period=None):
+                 forcing_period=None, guess_check=None, summary_lines=None, level_key=None,
+                 label_key=None):
         if not isinstance(name, str) or not name:
             raise ValueError("name: expected a non-empty string")
         states, dynamics, boundary = self._clock(independent, states, dynamics, boundary,
@@ -202,6 +212,8 @@ class PeriodicProblem:
         self.summary_hook, self.figures_hook, self.guess_hook = summary, figures, guess
         self.family_figures_hook = family_figures
         self.guess_keys = tuple(guess_keys)
+        self.guess_check, self.summary_lines = guess_check, summary_lines
+        self.level_key, self.label_key = level_key, label_key
         if family_label is not None and (not isinstance(family_label, tuple) or len(family_label) != 2
                                          or not callable(family_label[1])):
             raise ValueError("family_label: expected (name, function(view) -> float)")

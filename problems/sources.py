@@ -14,8 +14,8 @@ the user chose:
 Reading a data file (solution.npz, family.npz, a sweep folder) therefore never runs code
 by itself: the path written inside it is never imported.
 
-The trust file is $PERIODIC_CRUISE_TRUST_FILE, else
-$XDG_STATE_HOME/periodic-cruise/trusted-sources (~/.local/state/... by default): one line
+The trust file is $PERIODIC_OC_TRUST_FILE, else
+$XDG_STATE_HOME/periodic-optimal-control/trusted-sources (~/.local/state/... by default): one line
 "sha256 path" per source run.  Sources run in this process are trusted too, so a library
 user who optimizes and then verifies never needs the file.
 """
@@ -25,7 +25,7 @@ import hashlib
 import os
 from contextlib import contextmanager
 
-TRUST_ENV = "PERIODIC_CRUISE_TRUST_FILE"
+TRUST_ENV = "PERIODIC_OC_TRUST_FILE"
 MAX_SOURCE_BYTES = 4 * 1024 * 1024      # a problem file is a page of Python, not a dataset
 
 _trusted_here: set = set()
@@ -50,7 +50,7 @@ def trust_file() -> str:
     if path:
         return path
     state = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
-    return os.path.join(state, "periodic-cruise", "trusted-sources")
+    return os.path.join(state, "periodic-optimal-control", "trusted-sources")
 
 
 def remember(sha256: str, path: str) -> None:

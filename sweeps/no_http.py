@@ -8,7 +8,7 @@ class NoHTTP(WorkerPlugin):
     """Stops a worker's HTTP server when it starts, and again in every worker a nanny
     restarts (a worker that died under a point comes back with a server of its own)."""
 
-    name = "periodic-cruise-no-http"
+    name = "periodic-oc-no-http"
 
     def setup(self, worker) -> None:
         server = getattr(worker, "http_server", None)

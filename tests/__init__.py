@@ -1,1 +1,1 @@
-"""Tests of the periodic-cruise tool."""
+"""Tests of the periodic optimal control tool."""

@@ -8,9 +8,9 @@ import pytest
 
 # The tests' own trust file (problems/sources.py), inherited by the commands they start: a
 # test run neither reads nor grows the user's.
-if "PERIODIC_CRUISE_TRUST_FILE" not in os.environ:
+if "PERIODIC_OC_TRUST_FILE" not in os.environ:
     import tempfile
-    os.environ["PERIODIC_CRUISE_TRUST_FILE"] = os.path.join(tempfile.mkdtemp(prefix="pc-trust-"),
+    os.environ["PERIODIC_OC_TRUST_FILE"] = os.path.join(tempfile.mkdtemp(prefix="pc-trust-"),
                                                             "trusted-sources")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

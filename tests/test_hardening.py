@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from problems import CruiseModel
+from problems.cruise import CruiseModel
 from transcription.cli import main as optimize_main
 from core.output import write_atomic
 from core.solution import load_solution, save_solution
@@ -322,7 +322,8 @@ def test_verify_refuses_a_solution_of_a_modified_model(tmp_path, capsys):
 
 
 def test_fingerprint_tells_models_apart():
-    from problems import ProblemSpec, VehicleParameters, build_problem
+    from problems import ProblemSpec, build_problem
+    from problems.cruise import VehicleParameters
     from problems.cruise import problem_of
     base = build_problem(ProblemSpec(builtin="cruise")).fingerprint
     assert build_problem(ProblemSpec(builtin="cruise")).fingerprint == base

@@ -34,7 +34,7 @@ def _exact(omega, T, L):
 
 @needs_cc
 def test_compiled_error_against_the_exact_oscillator_is_within_the_tolerance(tmp_path, monkeypatch):
-    monkeypatch.setenv("PERIODIC_CRUISE_CACHE", str(tmp_path))
+    monkeypatch.setenv("PERIODIC_OC_CACHE", str(tmp_path))
     fun = _oscillator(3.0)
     stepper = compiled_stepper(fun, 3)
     assert stepper is not None and type(stepper).__name__ == "CompiledDop853"
@@ -50,7 +50,7 @@ def test_compiled_error_against_the_exact_oscillator_is_within_the_tolerance(tmp
 @needs_cc
 def test_the_three_dop853_paths_take_the_same_steps_on_the_flat_orbit(flat_system, flat_shot, tmp_path,
                                                                        monkeypatch):
-    monkeypatch.setenv("PERIODIC_CRUISE_CACHE", str(tmp_path))
+    monkeypatch.setenv("PERIODIC_OC_CACHE", str(tmp_path))
     hs, orbit = flat_system, flat_shot.orbit
     n = hs.n_y
     T, L = orbit.level_values[0], orbit.durations[0]
@@ -82,7 +82,7 @@ def test_the_three_dop853_paths_take_the_same_steps_on_the_flat_orbit(flat_syste
 
 @needs_cc
 def test_the_library_is_compiled_once_per_right_hand_side(tmp_path, monkeypatch):
-    monkeypatch.setenv("PERIODIC_CRUISE_CACHE", str(tmp_path))
+    monkeypatch.setenv("PERIODIC_OC_CACHE", str(tmp_path))
     compiled_stepper(_oscillator(3.0), 3)
     libs = sorted(p for p in os.listdir(tmp_path) if p.endswith(".so"))
     assert len(libs) == 1
@@ -101,7 +101,7 @@ def test_without_compilation_the_python_stepper_gives_the_same_orbit(monkeypatch
     from verify.flow import integrate_arc
     from verify.hamiltonian import HamiltonianSystem
 
-    monkeypatch.setenv("PERIODIC_CRUISE_COMPILE", "0")
+    monkeypatch.setenv("PERIODIC_OC_COMPILE", "0")
     assert compiled_stepper(_oscillator(3.0), 3) is None
     hs = HamiltonianSystem(flat_system.problem)        # a fresh system: its steppers are chosen anew
     orbit = flat_shot.orbit

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from problems import CruiseModel, VehicleParameters, flat_steady_cost, steady_cruise
-from problems.steady import q_star_altitude, steady_cruise_at_energy, steady_point
+from problems.cruise import CruiseModel, VehicleParameters, flat_steady_cost, steady_cruise
+from problems.cruise_steady import q_star_altitude, steady_cruise_at_energy, steady_point
 
 
 def test_dynamics_match_equations_17_to_19_at_a_point():

@@ -21,7 +21,7 @@ BIN = os.path.dirname(sys.executable)
 
 
 def run(cmd, trust, cwd, **kw):
-    env = dict(os.environ, PERIODIC_CRUISE_TRUST_FILE=str(trust))
+    env = dict(os.environ, PERIODIC_OC_TRUST_FILE=str(trust))
     return subprocess.run([os.path.join(BIN, cmd[0])] + [str(c) for c in cmd[1:]], cwd=cwd,
                           capture_output=True, text=True, env=env, **kw)
 
@@ -251,7 +251,7 @@ def test_a_huge_deflated_array_is_refused_without_reading_it(oscillator, tmp_pat
     assert os.path.getsize(dst) < 20e6
     code = ("import resource, sys\nfrom verify.cli import main\nrc = main([sys.argv[1]])\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\nsys.exit(rc)")
-    env = dict(os.environ, PERIODIC_CRUISE_TRUST_FILE=str(tmp / "home_trust"))
+    env = dict(os.environ, PERIODIC_OC_TRUST_FILE=str(tmp / "home_trust"))
     proc = subprocess.run([sys.executable, "-c", code, str(dst)], capture_output=True, text=True,
                           cwd=ROOT, env=env)
     assert proc.returncode == 2, proc.stderr

@@ -116,7 +116,7 @@ def test_the_flat_cruise_steady_line_is_a_continuum_at_the_steady_cost():
     the cruise's own steady reference J_ss = nu D_min / a."""
     from transcription.config import load_config
     from transcription.steady import steady_report
-    from problems.steady import flat_steady_cost
+    from problems.cruise_steady import flat_steady_cost
     cfg = load_config(os.path.join(ROOT, "configs", "flat_earth.yaml"))
     rep = steady_report(cfg)
     assert rep["status"] == "optimal" and rep["continuum"] is True

@@ -82,7 +82,7 @@ def test_switches_are_roots_of_the_switching_function():
     assert st.levels == ["max", "min"]
     np.testing.assert_allclose(sorted(s.range for s in st.switches), roots, atol=1e-10)
     assert st.durations.sum() == pytest.approx(2.0)
-    assert st.thrust_agrees
+    assert st.switched_agrees
 
 
 def test_short_arcs_are_merged_and_rapid_switching_is_reported():

@@ -27,25 +27,21 @@ def _fmt_range(v) -> str:
     return f"[{v[0]:.5g}, {v[1]:.5g}]"
 
 
-def format_summary(s: dict) -> str:
+def format_summary(s: dict, problem=None) -> str:
+    """The terminal summary; a problem's summary_lines print its hook's values."""
     lines = [
         f"status              {s['status']}" + (f"  ({s.get('message')})" if s["status"] not in
                                                 ("optimal",) + QUALIFIED else ""),
         f"problem             {s['problem']}",
-        f"J                   {s['J']:.12g}" + (f"   (steady cruise {s['J_steady']:.12g})"
-                                                 if "J_steady" in s else ""),
+        f"J                   {s['J']:.12g}",
     ]
-    if "saving_percent" in s:
-        lines.append(f"saving              {s['saving_percent']:.4f} %")
     lines.append(f"period              {s['period']:.10g}" + (f"   arcs {s['arcs']}" if s["arcs"] else ""))
     if len(s["phase_durations"]) > 1:
         lines.append(f"phase durations     {', '.join(f'{v:.10g}' for v in s['phase_durations'])}")
     for name, value in s["design"].items():
         lines.append(f"{name:<19} {value:.10g}   (design)")
-    if "peak_altitude_mach" in s:
-        lines.append(f"peak-altitude Mach  {s['peak_altitude_mach']:.6g}")
-    if "lambda_M_range" in s:
-        lines.append(f"lambda_M range      {_fmt_range(s['lambda_M_range'])}")
+    if problem is not None and problem.summary_lines is not None:
+        lines += list(problem.summary_lines(s))
     for name, rng in s["outputs"].items():
         lines.append(f"{name:<19} {_fmt_range(rng)}   (min, max along the orbit)")
     lines += [
@@ -143,7 +139,7 @@ def _run(cfg, out: str, plots: bool, workers, steady: bool) -> int:
     write_json(os.path.join(out, "summary.json"), summary)
     written.insert(1 if stored else 0, "summary.json")
     print()
-    print(format_summary(summary))
+    print(format_summary(summary, cfg.problem))
     print(f"written to          {out}: {', '.join(written)}")
     if interrupt.requested():     # the signal came after the last check: all is written
         print(f"optimize: {interrupt.name()} after the run finished; {', '.join(written)} "

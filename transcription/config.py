@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from problems import ProblemError, ProblemSpec, build_problem
-from problems.loader import BUILTINS, default_parameters, load_module
+from problems.loader import BUILTINS, DEFAULT_BUILTIN, default_parameters, load_module
 from problems.sources import provided_source
 from core.checks import (BOOLEAN_HINT, ConfigError, check_bool, check_document, check_mapping, check_number,
                      check_pair, check_path, check_run_name, check_string, read_yaml, resolve_path)
@@ -100,7 +100,12 @@ class RunConfig:
 # -- problem ------------------------------------------------------------------------------
 
 def _problem_spec(src, raw, base_dir) -> ProblemSpec:
-    problem = check_mapping(src, "problem", raw, {"builtin", "file", "earth", "parameters"})
+    raw = {} if raw is None else raw
+    builtin_options = {} if not isinstance(raw, dict) or "file" in raw else \
+        _builtin_options(src, raw.get("builtin", DEFAULT_BUILTIN))
+    known = set(builtin_options) if builtin_options else \
+        {k for b in BUILTINS for k in _builtin_options(src, b)}
+    problem = check_mapping(src, "problem", raw, {"builtin", "file", "parameters"} | known)
     if "file" in problem and "builtin" in problem:
         raise ConfigError(src, "problem", "either problem.file or problem.builtin, not both",
                           show_got=False)
@@ -110,22 +115,24 @@ def _problem_spec(src, raw, base_dir) -> ProblemSpec:
             if isinstance(problem["file"], str) else None
         path = check_path(src, "problem.file", problem["file"], base_dir, must_exist=provided is None,
                           what="a problem file (.py)")
-        if "earth" in problem:
-            raise ConfigError(src, "problem.earth", "no earth key with a problem file (it is a "
-                              "builtin cruise option)", show_got=False)
+        extra = sorted(set(problem) - {"file", "parameters"})
+        if extra:
+            raise ConfigError(src, f"problem.{extra[0]}", f"no {extra[0]} key with a problem file "
+                              "(it is an option of a builtin problem)", show_got=False)
         return ProblemSpec(file=path)
-    builtin = problem.get("builtin", "cruise")
+    builtin = problem.get("builtin", DEFAULT_BUILTIN)
+    spec = ProblemSpec(builtin=builtin)
+    for key, choices in builtin_options.items():
+        if key in problem:
+            spec.options[key] = check_string(src, f"problem.{key}", problem[key], choices)
+    return spec
+
+
+def _builtin_options(src, builtin) -> dict:
+    """A builtin problem's own keys of the problem section, with their choices."""
     if builtin not in BUILTINS:
         raise ConfigError(src, "problem.builtin", f"one of {sorted(BUILTINS)}", builtin)
-    spec = ProblemSpec(builtin=builtin)
-    options = getattr(load_module(spec), "OPTIONS", {})
-    for key in ("earth",):
-        if key in problem:
-            if key not in options:
-                raise ConfigError(src, f"problem.{key}", f"no {key} key for builtin {builtin}",
-                                  show_got=False)
-            spec.options[key] = check_string(src, f"problem.{key}", problem[key], options[key])
-    return spec
+    return dict(getattr(load_module(ProblemSpec(builtin=builtin)), "OPTIONS", {}))
 
 
 def build_from_config(src, data: dict, base_dir: str):
@@ -224,11 +231,13 @@ def _phase(src, key, item, levels, problem, segs, deg) -> PhaseConfig:
     if isinstance(item, bool):
         raise ConfigError(src, key, f"a level of {problem.switched_name}, one of {levels}"
                           + BOOLEAN_HINT, item)
+    # A problem may name the level in its own word (problem.level_key).
+    own = problem.level_key
     item = check_mapping(src, key, {"level": item} if isinstance(item, str) else item,
-                         {"level", "thrust", "segments", "degree"})
-    level = item.get("level", item.get("thrust"))
+                         {"level", "segments", "degree"} | ({own} if own else set()))
+    level = item.get("level", item.get(own))
     if level not in levels:
-        raise ConfigError(src, f"{key}.{'thrust' if 'thrust' in item else 'level'}",
+        raise ConfigError(src, f"{key}.{own if own in item else 'level'}",
                           f"a level of {problem.switched_name}, one of {levels}"
                           + (BOOLEAN_HINT if isinstance(level, bool) else ""), level)
     return PhaseConfig(
@@ -350,14 +359,11 @@ def _guess(src, data, problem, base_dir, n_phases) -> GuessConfig:
 
 
 def _check_problem_guess(src, problem, guess: GuessConfig) -> None:
-    """Range checks of the cruise's own guess keys (the hook's contract)."""
-    extra = guess.extra
-    if "mach" in extra and not extra["mach"] > 0:
-        raise ConfigError(src, "guess.mach", "a positive number", extra["mach"])
-    if "amplitude" in extra and extra["amplitude"] < 0:
-        raise ConfigError(src, "guess.amplitude", "a non-negative number", extra["amplitude"])
-    if "thrust_fraction" in extra and not 0 < extra["thrust_fraction"] < 1:
-        raise ConfigError(src, "guess.thrust_fraction", "a number in (0, 1)", extra["thrust_fraction"])
+    """The problem's own range checks of its guess keys (the hook's contract)."""
+    bad = problem.guess_check(dict(guess.extra)) if problem.guess_check is not None else []
+    if bad:
+        key, expected, got = bad[0]
+        raise ConfigError(src, f"guess.{key}", expected, got)
 
 
 # The linear solvers Ipopt 3.14 names; which of them load depends on the build and on the

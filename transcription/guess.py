@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .analysis import check_shapes
 from core.checks import ConfigError
 from .config import GuessConfig, RunConfig
 from core.mesh import OrbitGrid, interpolate_collocated
 from .nlp import Guess
-from core.solution import OrbitSolution, SolutionFileError, load_solution, orbit_end  # noqa: F401
+from core.solution import OrbitSolution, orbit_end
 
 
 def _midpoint(bounds, fallback: float = 0.0) -> float:
@@ -61,12 +60,10 @@ def build_guess(cfg: RunConfig, grid: OrbitGrid, levels: list, bounds: dict,
     """(Guess, fraction of the period on the highest level) from the config's guess keys.
 
     The problem's guess hook, if any, gives the base; generic entries for states
-    and controls override its rows.
+    and controls override its rows.  (guess.steady is first_guess's: this is the guess
+    the steady state itself starts from.)
     """
     problem, g = cfg.problem, cfg.guess
-    if g.steady:
-        from .steady import steady_orbit_guess
-        return steady_orbit_guess(cfg, grid, levels, bounds)
     period = guess_period(cfg)
     high_fraction = 0.5
     if problem.guess_hook is not None:
@@ -112,40 +109,6 @@ def guess_from_solution(grid: OrbitGrid, stored: OrbitSolution, problem) -> Gues
     p = np.array([stored.design[n] for n in problem.design_names])
     return Guess(durations, X, U, X_end=np.asarray(stored.X_end, float), p=p,
                  lam_g=np.asarray(mu).ravel(order="F"))
-
-
-def initial_guess(cfg: RunConfig, grid: OrbitGrid, levels: list) -> tuple:
-    """(Guess, what it came from, fraction on the highest level)."""
-    if cfg.guess.source:
-        try:
-            stored = load_solution(cfg.guess.source)
-        except SolutionFileError as exc:
-            raise ConfigError(cfg.path, "guess.from", "a readable stored solution", str(exc)) from None
-        pr = cfg.problem
-        # Parameters may differ (a warm start across a sweep); the problem's shape may not.
-        try:
-            if stored.problem.get("name") != pr.name:
-                raise SolutionFileError(f"{cfg.guess.source}: a solution of the problem "
-                                        f"{stored.problem.get('name')!r}")
-            check_shapes(pr, stored, cfg.guess.source)
-        except SolutionFileError as exc:
-            raise ConfigError(cfg.path, "guess.from", f"a solution of the problem {pr.name!r} (same "
-                              "states, controls and design parameters)", str(exc)) from None
-        if stored.levels != levels:
-            raise ConfigError(cfg.path, "guess.from", f"a solution with the arcs {levels}",
-                              stored.levels)
-        return guess_from_solution(grid, stored, cfg.problem), _stored_guess_name(stored, pr), 0.5
-    guess, fraction = build_guess(cfg, grid, levels, merged_bounds(cfg))
-    return guess, "problem guess" if cfg.problem.guess_hook else "generic guess", fraction
-
-
-def _stored_guess_name(stored: OrbitSolution, problem) -> str:
-    """What the guess came from, saying when the stored solution is of another version of the
-    problem's code (a guess only: harmless, but worth a word)."""
-    from problems import identity
-    now, then = identity(problem), stored.problem
-    same = all(now.get(k) == then.get(k) for k in ("builtin", "options", "sha256"))
-    return "stored solution" if same else "stored solution (of another version of the problem's code)"
 
 
 def merged_bounds(cfg: RunConfig) -> dict:

@@ -15,7 +15,8 @@ import numpy as np
 
 from problems import identity
 from .config import RunConfig
-from .guess import build_guess, guess_from_solution, initial_guess, merged_bounds
+from .first_guess import first_guess, initial_guess
+from .guess import guess_from_solution, merged_bounds
 from core.mesh import OrbitGrid, PhaseMesh
 from .nlp import HOMOTOPY_MU, Guess, NLPResult, PeriodicCollocationNLP
 from .refine import refine, segment_errors
@@ -312,7 +313,7 @@ def detect(session: Session):
     problem, sc = cfg.problem, cfg.structure
     grid = OrbitGrid((PhaseMesh.uniform(sc.segments, sc.degree),))
     high = problem.extreme_levels[1]
-    guess, fraction = build_guess(cfg, grid, [high], merged_bounds(cfg), detection=True)
+    guess, fraction = first_guess(cfg, grid, [high], merged_bounds(cfg), detection=True)
     guess.U = np.vstack([guess.U, np.full((1, grid.n), fraction)])
     anchor = phase_anchor(problem, grid, guess)
     result, _ = _solve_free_period(session, grid, [np.nan], guess, free_switched=True, anchor=anchor)
@@ -339,7 +340,7 @@ def auto_attempts(session: Session) -> tuple:
     low, high = cfg.problem.extreme_levels
     levels = [high, low]
     grid = uniform_grid(cfg, 2)
-    guess, _ = build_guess(cfg, grid, levels, merged_bounds(cfg))
+    guess, _ = first_guess(cfg, grid, levels, merged_bounds(cfg))
     # Solved exactly as `phases: [high, low]` would be, in the scales of its own first NLP.
     session.fresh_scaling()
     attempts.append(attempt(session, levels, grid, guess, "guess", f" ({high}, {low} from the guess)"))
@@ -444,8 +445,8 @@ def _structure_summary(summary, structure, det, best: Attempt, attempts: list, s
     if structure is not None:
         detection.update(period=structure.period, arcs=structure.levels,
                          dropped_arcs=structure.dropped_arcs, rapid_switching=structure.rapid_switching,
-                         interior_switched_points=structure.interior_thrust_points,
-                         switched_agrees_with_switching_function=structure.thrust_agrees)
+                         interior_switched_points=structure.interior_switched_points,
+                         switched_agrees_with_switching_function=structure.switched_agrees)
         if structure.rapid_switching:
             summary.setdefault("warnings", []).append(
                 "rapid switching found: a singular arc is possible (see structure_detection)")

@@ -55,9 +55,9 @@ class Structure:
         Arcs shorter than the resolvable minimum, merged into their neighbours.
     rapid_switching : list of dict
         Intervals with many switches close together (a possible singular arc).
-    interior_thrust_points : int
+    interior_switched_points : int
         Grid points where the thrust is strictly between its bounds.
-    thrust_agrees : bool
+    switched_agrees : bool
         The thresholded thrust agrees with the sign of H_T on every arc.
     """
 
@@ -68,8 +68,8 @@ class Structure:
     period: float
     dropped_arcs: list = field(default_factory=list)
     rapid_switching: list = field(default_factory=list)
-    interior_thrust_points: int = 0
-    thrust_agrees: bool = True
+    interior_switched_points: int = 0
+    switched_agrees: bool = True
 
     def as_summary(self, final_durations=None) -> list:
         """One entry per arc: the level, where the detection put it, how, and the result."""
@@ -202,7 +202,7 @@ def structure_from_switching(grid: OrbitGrid, durations, H_T: np.ndarray, T_node
         level = high if np.mean(T_nodes) > 0.5 * (T_max + T_min) else low
         return Structure([level], np.array([period]),
                          [Switch(0.0, level, level, "no sign change of H_T")], 0.0, period,
-                         interior_thrust_points=interior)
+                         interior_switched_points=interior)
     sw.sort(key=lambda s: s[0])
     rapid = rapid_switching(sw, period, rapid_window_fraction)
     dropped = merge_short_arcs(sw, period, min_arc_fraction)

@@ -8,7 +8,7 @@ one call through ctypes.  The shared library is cached on disk under a key of it
 (which embeds every number of the problem), the compiler and its flags: a second run, or
 another process of a sweep, pays nothing.
 
-It needs a C compiler (cc or gcc on the PATH).  Without one, or when PERIODIC_CRUISE_COMPILE
+It needs a C compiler (cc or gcc on the PATH).  Without one, or when PERIODIC_OC_COMPILE
 is 0, or for a right-hand side CasADi cannot generate code for (a Newton-eliminated
 control), the integrator stays the Python-driven stepper of dop853.py.
 """
@@ -123,15 +123,15 @@ done:
 
 
 def cache_dir() -> str:
-    base = os.environ.get("PERIODIC_CRUISE_CACHE") or os.path.join(
+    base = os.environ.get("PERIODIC_OC_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "periodic-cruise")
+        "periodic-optimal-control")
     os.makedirs(base, exist_ok=True)
     return base
 
 
 def compiler() -> str | None:
-    if os.environ.get("PERIODIC_CRUISE_COMPILE", "1") == "0":
+    if os.environ.get("PERIODIC_OC_COMPILE", "1") == "0":
         return None
     return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
 

@@ -137,7 +137,7 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
         return arc_result(hs, z, True, 0)
     if t_eval is not None and t_eval[-1] != length:
         raise ValueError("t_eval must end at the arc length, so the last sample is the arc's end")
-    if method == "dop853" and os.environ.get("PERIODIC_CRUISE_DOP853") == "scipy":
+    if method == "dop853" and os.environ.get("PERIODIC_OC_DOP853") == "scipy":
         method = "scipy"        # the pre-compiled reference path, for the benchmarks
     if method == "scipy":
         z, nfev, dense_out = _scipy_dop853(hs, z0, T, length, variational, dense or t_eval is not None,

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .parameters import VehicleParameters
+from .cruise_parameters import VehicleParameters
 
 EARTH_MODELS = ("flat", "spherical")
 

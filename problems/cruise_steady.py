@@ -15,7 +15,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .vehicle import CruiseModel
+from .cruise_vehicle import CruiseModel
 
 
 @dataclass(frozen=True)
