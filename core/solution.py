@@ -18,6 +18,7 @@ import numpy as np
 from .mesh import OrbitGrid, PhaseMesh
 from .npzfile import CheckedNpz, NpzError
 from .output import npz_bytes, write_atomic  # noqa: F401  (write_atomic re-exported: the one atomic writer)
+from .records import RunRecord
 
 FORMAT_NAME = "periodic-solution"
 # The name files written before the tool was generic carry; they are read the same way.
@@ -57,7 +58,8 @@ class OrbitSolution:
     design : dict
         Design parameter values.
     status : str
-    stats : dict
+    record : RunRecord
+        How it was computed (core/records.py).
     config_text : str
         The YAML that produced the run.
     along : dict of ndarray, shape (n,) each
@@ -76,7 +78,7 @@ class OrbitSolution:
     X_end: np.ndarray = field(default_factory=lambda: np.zeros(0))
     design: dict = field(default_factory=dict)
     status: str = "optimal"
-    stats: dict = field(default_factory=dict)
+    record: RunRecord = field(default_factory=RunRecord)
     config_text: str = ""
     along: dict = field(default_factory=dict)
 
@@ -125,7 +127,7 @@ def solution_arrays(sol: OrbitSolution) -> dict:
         "format_version": np.array(FORMAT_VERSION),
         "problem_json": np.array(json.dumps(sol.problem, sort_keys=True)),
         "design_json": np.array(json.dumps(sol.design, sort_keys=True)),
-        "stats_json": np.array(json.dumps(sol.stats, sort_keys=True, default=float)),
+        "stats_json": np.array(json.dumps(sol.record.to_dict(), sort_keys=True, default=float)),
         "config_yaml": np.array(sol.config_text),
         "status": np.array(sol.status),
         "levels": np.array(sol.levels),
@@ -276,11 +278,20 @@ def _solution_from(z: CheckedNpz, path: str) -> OrbitSolution:
         meshes=meshes, X=X, U=U, lam=lam,
         J=float(z.scalar("J", "f")), X_end=np.asarray(z.get("X_end", n_open, "f"), float),
         design=design, status=z.text("status"),
-        stats=_json_text(z, "stats_json", path), config_text=z.text("config_yaml"),
+        record=_record(z, path), config_text=z.text("config_yaml"),
         along=along,
     )
     _check_values(sol, path)
     return sol
+
+
+def _record(z: CheckedNpz, path: str) -> RunRecord:
+    data = _json_text(z, "stats_json", path)
+    try:
+        return RunRecord.from_dict(data)
+    except (TypeError, ValueError, AttributeError):
+        raise SolutionFileError(f"{path}: key 'stats_json' must hold a JSON object of the run's "
+                                "record (core/records.py)") from None
 
 
 def _check_values(sol: OrbitSolution, path: str) -> None:

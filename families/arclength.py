@@ -203,6 +203,7 @@ class KKTCurve:
 
 def _member_from_kkt(curve: KKTCurve, z, lam_A, u, index: int, ds: float, iterations: int):
     """A ParameterMember (status stationary) from a KKT point of the curve."""
+    from core.records import RunRecord
     from transcription.run import solution_of
     from .members import ParameterMember
     fz, fg, _, nlp, cfg = curve.functions(u)
@@ -216,9 +217,11 @@ def _member_from_kkt(curve: KKTCurve, z, lam_A, u, index: int, ds: float, iterat
                                                  "KKT point by pseudo-arclength"}, 0.0)
     res.status, res.iterations = "stationary", iterations
     period_fixed = "period" in cfg.bounds and cfg.bounds["period"][0] == cfg.bounds["period"][1]
-    sol = solution_of(cfg, curve.grid, curve.levels, curve.values, res,
-                      stats={"period_fixed": bool(period_fixed), "active_bounds": res.active_bounds,
-                             "iterations": iterations, "guess": "pseudo-arclength"})
+    record = RunRecord(source="pseudo-arclength", guess="pseudo-arclength", iterations=iterations,
+                       period_fixed=bool(period_fixed), mesh_controls=cfg.mesh_controls,
+                       active_bounds=tuple(res.active_bounds),
+                       bounds={k: tuple(v) for k, v in cfg.bounds.items()}, solver=dict(cfg.solver))
+    sol = solution_of(cfg, curve.grid, curve.levels, curve.values, res, record)
     design = {n: float(v) for n, v in zip(cfg.problem.design_names, res.p)}
     from .members import structure_of
     structure = structure_of({"structure": [{"level": lv} for lv in curve.levels],

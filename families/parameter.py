@@ -256,7 +256,7 @@ class OutsideConfig(Exception):
 
 def _try_step(solver: MemberSolver, trace: ParameterTrace, u_new: float, h: float):
     """(member, why not) of a step to u_new; member None if the solve itself failed."""
-    from transcription.summary import is_stored
+    from core.records import is_stored
     s = trace.settings
     last = trace.members[-1]
     value = s.value(u_new)
@@ -286,7 +286,7 @@ def trace_parameter(run_cfg, settings: ParameterSettings, tests: str = "eigenval
     """Follow the optimum of run_cfg from its parameter value to settings.to (see the module
     docstring).  An exception leaves with the trace so far as its `partial` attribute."""
     from transcription.run import solve
-    from transcription.summary import is_stored
+    from core.records import is_stored
     from problems import identity
     s = settings
     trace = ParameterTrace(s, tests, run_cfg.problem, log)

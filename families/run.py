@@ -92,7 +92,7 @@ def _start_solution(cfg: FamilyConfig):
             raise ConfigError(cfg.path, "start.config", "a valid run config", str(exc)) from None
         run_cfg.solver["print_level"] = 0
         res = solve(run_cfg)
-        from transcription.summary import is_stored
+        from core.records import is_stored
         if not is_stored(res.summary["status"]):
             raise RuntimeError(f"start.config {cfg.start_config}: the direct solve failed "
                                f"({res.summary['status']})")
@@ -129,9 +129,9 @@ def start_orbit(cfg: FamilyConfig, log=print):
     except (ProblemIdentityError, SolutionFileError) as exc:
         raise ConfigError(cfg.path, key, "a solution of a problem this program builds", str(exc)) from None
     check_label_words(cfg.path, cfg.settings, problem)
-    if sol.stats.get("active_bounds"):
+    if sol.record.active_bounds:
         raise ConfigError(cfg.path, key, "an orbit with no active constraint (continuation shoots "
-                          "on the unconstrained Hamiltonian system)", sol.stats["active_bounds"])
+                          "on the unconstrained Hamiltonian system)", list(sol.record.active_bounds))
     hs = system_for(problem, sol)
     blockers = family_blockers(hs)
     if blockers:

@@ -117,7 +117,7 @@ def write_family(run: FamilyResult, cfg, out: str) -> dict:
     summary = family_summary(run)
     for c, entry in zip(run.crossings, summary["crossings"]):
         d = os.path.join(out, "crossings", str(c.index))
-        sol = orbit_to_solution(run.hs, c.orbit, stats={"family": cfg.name,
+        sol = orbit_to_solution(run.hs, c.orbit, extra={"family": cfg.name,
                                                         "between_members": list(c.between)},
                                 config_text=cfg.text)
         save_solution(sol, os.path.join(d, "solution.npz"))

@@ -110,7 +110,7 @@ def base_solution(cfg, out: str, log) -> bytes | None:
     from transcription import optimize
     from transcription.config import parse_config
     from core.solution import SolutionFileError, load_solution, solution_bytes
-    from transcription.summary import is_stored
+    from core.records import is_stored
     base_dir = os.path.join(out, "base")
     stamp, sol_path = os.path.join(base_dir, "key.txt"), os.path.join(base_dir, "solution.npz")
     if _read_text(stamp) == cfg.key and os.path.isfile(sol_path):

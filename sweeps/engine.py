@@ -51,7 +51,7 @@ class SweepRun:
     def checked(self, result: dict) -> dict:
         """The result, or a failed one if it was computed with another problem than the one
         this process builds for its values (a worker with other code or another file)."""
-        from transcription.summary import STORED
+        from core.records import STORED
         got = result.get("identity")
         if got is None:
             if result.get("status") not in STORED:

@@ -16,7 +16,7 @@ import time
 
 from .config import apply_overrides
 
-from transcription.summary import STORED
+from core.records import STORED
 
 SOLVED = ("optimal",)      # a warm start that ends otherwise is tried again cold
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import time
 
-from transcription.summary import STORED
+from core.records import STORED
 
 
 class Progress:

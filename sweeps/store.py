@@ -20,7 +20,7 @@ import json
 import os
 
 from core.output import json_bytes, write_atomic
-from transcription.summary import STORED
+from core.records import STORED
 
 RESULT_COLUMNS = ["status", "J", "saving_percent", "period"]
 

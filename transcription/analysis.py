@@ -181,7 +181,7 @@ def diagnostics(problem: PeriodicProblem, sol: OrbitSolution) -> OrbitDiagnostic
     Y = _mapped(problem.outputs_function, sol.grid.n, X, U, P, T) if problem.output_names else None
     outputs = {n: Y[i] for i, n in enumerate(problem.output_names)} if Y is not None else {}
     scale = max(abs(sol.J), abs(H_ref), hamiltonian_terms(problem, sol),
-                float(sol.stats.get("scaling", {}).get("objective", 0.0)), 1e-300)
+                float(sol.record.scaling.get("objective", 0.0)), 1e-300)
     return OrbitDiagnostics(
         r=sol.grid.ranges(sol.durations), H=H, H_T=H_T, H_uu_min=lc,
         H_minus_J=float(dev[worst]), H_variation=float((H.max() - H.min()) / scale),

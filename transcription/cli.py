@@ -18,7 +18,7 @@ from core.cliutil import config_parser, run_config_command, run_interruptible
 from .config import ConfigError, load_config
 from core.output import write_json
 from core.solution import save_solution
-from .summary import QUALIFIED, is_stored
+from core.records import QUALIFIED, is_stored
 
 EXIT_QUALIFIED = 3
 

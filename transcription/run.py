@@ -20,10 +20,11 @@ from .guess import guess_from_solution, merged_bounds
 from core.mesh import OrbitGrid, PhaseMesh
 from .nlp import HOMOTOPY_MU, Guess, NLPResult, PeriodicCollocationNLP
 from .refine import refine, segment_errors
+from core.records import RunRecord
 from core.solution import OrbitSolution, orbit_end
 from .structure import rotated_guess, structure_from_solution
-from .summary import (degenerate_reasons, arcs_at_floor, make_summary, orbit_scale, period_bounds,
-                      qualifications, run_status)
+from .summary import (arcs_at_floor, degenerate_reasons, make_summary, orbit_scale, period_bounds,
+                      qualifications, reported_active_bounds, run_status)
 
 
 @dataclass
@@ -214,14 +215,14 @@ def _free_within_trust(session: Session, grid, values, guess: Guess, period: flo
 
 
 def solution_of(cfg: RunConfig, grid: OrbitGrid, levels, values, result: NLPResult,
-                stats=None) -> OrbitSolution:
+                record: RunRecord | None = None) -> OrbitSolution:
     problem = cfg.problem
     return OrbitSolution(
         problem=identity(problem), levels=list(levels), level_values=np.asarray(values, float),
         durations=result.durations, meshes=list(grid.phases), X=result.X, U=result.U,
         lam=result.lam, J=result.J, X_end=result.X_end,
         design={n: float(v) for n, v in zip(problem.design_names, result.p)},
-        status=result.status, stats=stats or {}, config_text=cfg.text)
+        status=result.status, record=record or RunRecord(), config_text=cfg.text)
 
 
 # -- the mesh error and refinement ----------------------------------------------------------
@@ -380,21 +381,22 @@ def solve(cfg: RunConfig, log=print) -> RunResult:
 
 # -- the result ---------------------------------------------------------------------------
 
-def _stats(session: Session, result, guess_kind, scaling=None) -> dict:
+def _record(session: Session, best, result) -> RunRecord:
+    """How the run's answer was computed (what verify needs to judge it as computed)."""
     cfg, stages = session.cfg, session.stages
-    return {
-        "iterations": int(sum(s.iterations for _, s in stages)),
-        "solve_seconds": float(sum(s.solve_seconds for _, s in stages)),
-        "build_seconds": float(session.build),
-        "stages": [{"stage": name, "status": s.status, "iterations": s.iterations,
-                    "solve_seconds": s.solve_seconds, "J": s.J} for name, s in stages],
-        "ipopt_status": result.message,
-        "guess": guess_kind,
-        "scaling": session.scales(scaling),
-        "period_fixed": bool("period" in cfg.bounds
-                             and cfg.bounds["period"][0] == cfg.bounds["period"][1]),
-        "mesh_controls": cfg.mesh_controls,
-    }
+    period_fixed = bool("period" in cfg.bounds and cfg.bounds["period"][0] == cfg.bounds["period"][1])
+    return RunRecord(
+        source="collocation", guess=best.source,
+        iterations=int(sum(s.iterations for _, s in stages)),
+        solve_seconds=float(sum(s.solve_seconds for _, s in stages)),
+        build_seconds=float(session.build),
+        stages=tuple({"stage": name, "status": s.status, "iterations": s.iterations,
+                      "solve_seconds": s.solve_seconds, "J": s.J} for name, s in stages),
+        ipopt_status=result.message, scaling=session.scales(best.scaling),
+        period_fixed=period_fixed, mesh_controls=cfg.mesh_controls,
+        active_bounds=tuple(reported_active_bounds(result.active_bounds, period_fixed)),
+        bounds={k: tuple(v) for k, v in cfg.bounds.items()}, solver=dict(cfg.solver),
+        mesh_error=best.mesh_error)
 
 
 def _package(session: Session, best: Attempt, attempts: list, structure, det, t_start) -> RunResult:
@@ -403,8 +405,7 @@ def _package(session: Session, best: Attempt, attempts: list, structure, det, t_
     levels, values, result = best.levels, best.values, best.result
     if not cfg.problem.switched:
         levels, values = [""] * best.grid.n_phases, np.zeros(best.grid.n_phases)
-    sol = solution_of(cfg, best.grid, levels, values, result,
-                      _stats(session, result, best.source, best.scaling))
+    sol = solution_of(cfg, best.grid, levels, values, result, _record(session, best, result))
     summary = make_summary(cfg, sol, result)
     settings = cfg.refinement
     quals = qualifications(summary, result.status, best.mesh_error, settings.tolerance, cfg.problem) \
@@ -413,10 +414,6 @@ def _package(session: Session, best: Attempt, attempts: list, structure, det, t_
     summary.update(qualifications=quals, mesh_error=best.mesh_error, mesh_tolerance=settings.tolerance,
                    mesh_refine=settings.refine, scaling=session.scales(best.scaling),
                    achieved=result.achieved)
-    # What verify needs to judge the solution as it was computed.
-    sol.stats.update(active_bounds=list(summary["active_bounds"]),
-                     bounds={k: list(v) for k, v in cfg.bounds.items()}, solver=dict(cfg.solver),
-                     mesh_error=best.mesh_error)
     _structure_summary(summary, structure, det, best, attempts, sol)
     if best.history:
         summary["mesh_history"] = best.history

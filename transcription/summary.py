@@ -24,8 +24,6 @@ import numpy as np
 from .analysis import diagnostics, expected_H, solution_view
 from core.solution import OrbitSolution, orbit_end
 
-QUALIFIED = ("acceptable", "mesh_too_coarse", "at_bound")
-STORED = ("optimal",) + QUALIFIED
 
 # An orbit whose period is below this fraction of the system's shortest natural
 # period cannot move its states (they change by ~ period * |f|): the limit of ever
@@ -36,9 +34,10 @@ MIN_PERIOD_RATIO = 1e-2
 MIN_STATE_EXCURSION = 1e-6
 
 
-def is_stored(status: str) -> bool:
-    """The run produced a solution worth storing and verifying."""
-    return status in STORED
+def reported_active_bounds(active: list, period_fixed: bool) -> list:
+    """The active bounds a run reports: a period fixed by the config (lower = upper) binds by
+    design and is reported as period_fixed, not as an active bound."""
+    return [b for b in active if not (period_fixed and b.startswith("period"))]
 
 
 def orbit_scale(problem, sol: OrbitSolution) -> dict:
@@ -111,16 +110,13 @@ def make_summary(cfg, sol: OrbitSolution, result) -> dict:
         "legendre_clebsch_min": float(d.H_uu_min.min()),
         "switching_sign_consistent": d.switching_sign_ok,
         "switching_function_at_switches": d.switching_at_switches,
-        # A period fixed by the config (lower = upper) binds by design: it is
-        # reported as period_fixed, not as an active bound.
-        "active_bounds": [b for b in result.active_bounds
-                          if not (period_fixed and b.startswith("period"))],
+        "active_bounds": reported_active_bounds(result.active_bounds, period_fixed),
         "period_fixed": bool(period_fixed),
         "degenerate_period": degenerate, "degenerate_reasons": reasons,
         "natural_period": scale["natural_period"], "state_excursion": scale["state_excursion"],
         "vanishing_arcs": [int(k) for k in np.nonzero(at_floor)[0]] if not degenerate else [],
-        "iterations": sol.stats["iterations"], "solve_seconds": sol.stats["solve_seconds"],
-        "build_seconds": sol.stats["build_seconds"], "stages": sol.stats["stages"],
+        "iterations": sol.record.iterations, "solve_seconds": sol.record.solve_seconds,
+        "build_seconds": sol.record.build_seconds, "stages": list(sol.record.stages),
         "n_points": int(sol.grid.n),
         "mesh": [{"segments": int(ph.fractions.size), "degree": [int(v) for v in ph.degrees]}
                  for ph in sol.grid.phases],

@@ -78,14 +78,14 @@ def system_for(problem, sol: OrbitSolution) -> HamiltonianSystem:
         samples = (_augment(problem, sol, sol.X, sol.lam, r), sol.U)
     hs = HamiltonianSystem(problem, control_guess=np.mean(sol.U, axis=1) if problem.n_u else None,
                            control_samples=samples)
-    hs.J_scale = float(sol.stats.get("scaling", {}).get("objective", 0.0))
+    hs.J_scale = float(sol.record.scaling.get("objective", 0.0))
     return hs
 
 
 def is_fixed_period(sol: OrbitSolution, period: str) -> bool:
     if period not in PERIOD_MODES:
         raise ValueError(f"period must be one of {PERIOD_MODES}, got {period!r}")
-    return period == "fixed" or (period == "auto" and bool(sol.stats.get("period_fixed")))
+    return period == "fixed" or (period == "auto" and sol.record.period_fixed)
 
 
 def close_orbit(hs: HamiltonianSystem, sol: OrbitSolution, fixed: bool, nodes: int = 0,
@@ -153,7 +153,7 @@ def active_intervals(problem, sol: OrbitSolution, name: str, side: str, tol: flo
     """Where a path constraint or state bound sits at its limit: the fraction of the
     period and the intervals [s0, s1] of grid points there."""
     from transcription.analysis import node_arguments
-    bounds = sol.stats.get("bounds", {})
+    bounds = sol.record.bounds
     lo, hi = bounds.get(name, problem.path_bounds.get(name, problem.default_bounds.get(name, (None, None))))
     limit = lo if side == "lower" else hi
     X, U, P, T = node_arguments(problem, sol)
@@ -185,10 +185,10 @@ def verify_direct(problem, sol: OrbitSolution, active: list, progress=None) -> V
     """The verification of a solution with active constraints: the indirect conditions do
     not apply; the necessary conditions and the reduced Hessian on the active-constraint
     null space, on the stored mesh and a refined one, are what is left."""
-    bounds = {k: tuple(v) for k, v in sol.stats.get("bounds", {}).items()}
+    bounds = dict(sol.record.bounds)
     d = diagnostics(problem, sol)
     where = [active_intervals(problem, sol, *a.rsplit(" ", 1)) for a in active]
-    sv = solution_second_variation(problem, sol, bounds, sol.stats.get("solver"), progress=progress)
+    sv = solution_second_variation(problem, sol, bounds, sol.record.solver or None, progress=progress)
     resolved = all(r["status"] == "optimal" for r in sv["resolves"])
     # The first-order conditions are the re-solves' KKT conditions (Ipopt's, to its tolerance);
     # H from the multiplier costates is accurate only to the mesh near constraint junctions,
@@ -254,7 +254,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         if period == "free":
             raise ValueError("period='free': a forced problem's period is its forcing's")
         fixed = True
-    active = sol.stats.get("active_bounds", [])
+    active = list(sol.record.active_bounds)
     linear = linear_controls(problem)
     if active:
         ver = verify_direct(problem, sol, active, progress=progress)

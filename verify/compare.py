@@ -22,7 +22,7 @@ def costate_scales(hs: HamiltonianSystem, sol: OrbitSolution, period: float) -> 
     """The size a costate has when J moves by its own scale: lam_i f_i has the units of the
     running cost, so lam_i ~ J_scale * period / (the state's scale).  A floor for comparing
     costates that are ~0 all along (an optimum with J = 0)."""
-    scales = sol.stats.get("scaling", {})
+    scales = sol.record.scaling
     pr = hs.problem
     x_scale = np.array([scales.get(n, max(float(np.ptp(sol.X[i])), 1e-300))
                         for i, n in enumerate(pr.state_names)])

@@ -31,7 +31,7 @@ from .store import orbit_to_solution
 def piecewise(sol) -> bool:
     """The run held its controls constant on each segment (mesh.controls): so do the NLPs
     built again from its solution."""
-    return sol.stats.get("mesh_controls") == "piecewise_constant"
+    return sol.record.mesh_controls == "piecewise_constant"
 
 
 MESHES = ((5, 7), (10, 7))

@@ -5,6 +5,7 @@ import numpy as np
 
 from problems import identity
 from core.mesh import OrbitGrid, PhaseMesh
+from core.records import RunRecord
 from core.solution import OrbitSolution
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
@@ -12,7 +13,7 @@ from .shooting import Orbit
 
 
 def orbit_to_solution(hs: HamiltonianSystem, orbit: Orbit, segments: int = 8, degree: int = 10,
-                      stats: dict | None = None, config_text: str = "",
+                      extra: dict | None = None, config_text: str = "",
                       dense: DenseOrbit | None = None) -> OrbitSolution:
     """Sample an orbit onto an LGR grid: states at the state points, controls (u* from the
     costates, H_u = 0) and costates at the collocation points."""
@@ -32,5 +33,5 @@ def orbit_to_solution(hs: HamiltonianSystem, orbit: Orbit, segments: int = 8, de
         X=Y[:pr.n_x], U=U, lam=Y[n:n + pr.n_x], J=float(orbit.J),
         X_end=np.asarray(dense.y_end[open_states], float),
         design={name: float(orbit.y0[pr.n_x + j]) for j, name in enumerate(pr.design_names)},
-        status="optimal", stats=dict(stats or {}, source="indirect shooting"),
+        status="optimal", record=RunRecord(source="indirect shooting", extra=dict(extra or {})),
         config_text=config_text)
