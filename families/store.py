@@ -121,7 +121,7 @@ def write_family(run: FamilyResult, cfg, out: str) -> dict:
                                                         "between_members": list(c.between)},
                                 config_text=cfg.text)
         save_solution(sol, os.path.join(d, "solution.npz"))
-        write_atomic(os.path.join(d, "verification.json"), json_bytes(c.report))
+        write_atomic(os.path.join(d, "verification.json"), json_bytes(c.report.to_dict()))
         entry["solution"] = os.path.join(d, "solution.npz")
     write_atomic(os.path.join(out, "summary.json"), json_bytes(summary))
     return summary

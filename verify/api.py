@@ -9,12 +9,14 @@ conditions assume unconstrained smooth controls).
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 
 import numpy as np
 
 from transcription.analysis import diagnostics, expected_H, problem_of
+from core.records import VerificationReport
 from core.solution import OrbitSolution, load_solution
 from .compare import direct_vs_indirect
 from .hamiltonian import HamiltonianSystem
@@ -122,7 +124,7 @@ def _interrupted(shot: ShootingResult) -> Verification:
               "verdict": "inconclusive",
               "reason": f"{interrupt.name()} after the orbit was closed: the sufficiency tests "
                         "did not run"}
-    return Verification(True, shot.message, o, report)
+    return Verification(True, shot.message, o, VerificationReport.from_dict(report))
 
 
 def linear_controls(problem) -> list:
@@ -139,14 +141,14 @@ def linear_controls(problem) -> list:
 def _declined(reason: str) -> Verification:
     report = {"converged": False, "message": reason, "declined": True,
               "verdict": "inconclusive", "reason": reason}
-    return Verification(False, reason, None, report)
+    return Verification(False, reason, None, VerificationReport.from_dict(report))
 
 
 def _not_converged(shot: ShootingResult) -> Verification:
     report = {"converged": False, "message": shot.message, "shooting_history": shot.history,
               "residual_norm": shot.residual_norm, "shooting_iterations": shot.iterations,
               "verdict": "inconclusive", "reason": f"shooting did not converge: {shot.message}"}
-    return Verification(False, shot.message, shot.orbit, report)
+    return Verification(False, shot.message, shot.orbit, VerificationReport.from_dict(report))
 
 
 def active_intervals(problem, sol: OrbitSolution, name: str, side: str, tol: float = 1e-7) -> dict:
@@ -215,11 +217,12 @@ def verify_direct(problem, sol: OrbitSolution, active: list, progress=None) -> V
               "H_minus_J": d.H_minus_J, "H_expected": expected_H(problem, sol),
               "H_variation": d.H_variation, "switching_law_holds": d.switching_sign_ok,
               "direct_second_variation": sv, "verdict": verdict, "reason": reason}
-    return Verification(resolved, report["message"], None, report)
+    return Verification(resolved, report["message"], None, VerificationReport.from_dict(report))
 
 
 def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
-                    direct_check: bool = True, progress=None, problem=None) -> Verification:
+                    direct_check: bool = True, progress=None, problem=None,
+                    solution_path: str | None = None) -> Verification:
     """Close a stored orbit by shooting and run the sufficiency tests on it.
 
     Parameters
@@ -238,6 +241,8 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
     problem : PeriodicProblem, optional
         The solution's problem, already rebuilt (transcription.analysis.problem_of, with the
         user's --problem or --trust-source); by default it is rebuilt here.
+    solution_path : str, optional
+        The file an already loaded solution came from (the report names it).
 
     Ctrl-C or SIGTERM (core.interrupt) after the orbit is closed returns the
     shooting result without the tests, with report["interrupted"] set.
@@ -248,6 +253,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
     t0 = time.perf_counter()
     path = os.fspath(solution) if isinstance(solution, (str, os.PathLike)) else None
     sol = load_solution(path) if path is not None else solution
+    path = path if path is not None else solution_path
     fixed = is_fixed_period(sol, period)
     problem = problem if problem is not None else problem_of(sol, path or "solution")
     if getattr(problem, "forced", False):
@@ -256,6 +262,7 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         fixed = True
     active = list(sol.record.active_bounds)
     linear = linear_controls(problem)
+    extra = {}
     if active:
         ver = verify_direct(problem, sol, active, progress=progress)
     elif linear:
@@ -274,37 +281,46 @@ def verify_solution(solution, *, nodes: int = 0, period: str = "auto",
         try:
             ver = verify_orbit(hs, shot, free_period=not fixed, direct_check=direct_check,
                                not_applicable=indirect_applicability(hs), progress=progress)
-            _compare(hs, sol, shot, ver)
+            extra = _compare(hs, sol, shot, ver)
         except KeyboardInterrupt:
             ver = _interrupted(shot)
-    rep = ver.report
+    return dataclasses.replace(ver, report=_final_report(ver, sol, linear, active, fixed, extra,
+                                                         time.perf_counter() - t0, path))
+
+
+def _final_report(ver, sol, linear, active, fixed, extra: dict, seconds, path):
+    """The route's report with what verify_solution adds: the caveats of the stored
+    solution, the period mode, the time and the file."""
+    suffix, warnings = "", list(extra.get("warnings", []))
     if linear and active:
-        rep["reason"] += (f"; {', '.join(linear)} enter{'s' if len(linear) == 1 else ''} H linearly, so "
-                          "an arc where no bound holds it is singular, which none of the tests "
-                          "here covers")
+        suffix += (f"; {', '.join(linear)} enter{'s' if len(linear) == 1 else ''} H linearly, so "
+                   "an arc where no bound holds it is singular, which none of the tests "
+                   "here covers")
     if sol.status != "optimal":
-        rep.setdefault("warnings", []).append(
+        warnings.append(
             f"the stored solution's status is {sol.status} (see its summary.json qualifications): "
             "the verdict is about the orbit verified, not a proof that the run met its tolerances")
-    rep["period_mode"] = "fixed" if fixed else "free"
     if fixed:
-        rep["reason"] += " (as a fixed-period orbit: H = J is not required)"
-    rep["seconds"] = time.perf_counter() - t0
-    if path is not None:
-        rep["solution"] = os.path.abspath(path)
-    return ver
+        suffix += " (as a fixed-period orbit: H = J is not required)"
+    return ver.report.extended(reason_suffix=suffix, warnings=warnings,
+                               details={k: v for k, v in extra.items() if k != "warnings"},
+                               period_mode="fixed" if fixed else "free", seconds=seconds,
+                               solution=os.path.abspath(path) if path is not None else None)
 
 
-def _compare(hs, sol, shot, ver) -> None:
+def _compare(hs, sol, shot, ver) -> dict:
+    """The direct solution against the verified orbit, and the warnings that follow."""
     rep = ver.report
-    d = rep["direct_vs_indirect"] = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
+    d = direct_vs_indirect(hs, sol, shot.orbit, rep["J"], dense=ver.dense)
+    warnings = []
     if d["J"] > 1e-6:
         # The stored J is not the J of the stored orbit (an edited or damaged file).
-        rep.setdefault("warnings", []).append(
+        warnings.append(
             f"the solution's stored J = {sol.J:.12g} is not its orbit's J = {rep['J']:.12g} "
             f"(relative difference {d['J']:.2e})")
     if d["states"] > 1e-3 or d["costates"] > 1e-1:
         # Shooting may converge to another extremal than the one stored; say so.
-        rep.setdefault("warnings", []).append(
+        warnings.append(
             f"the verified orbit is not the stored one (relative differences: states "
             f"{d['states']:.2e}, costates {d['costates']:.2e}); the verdict is about the verified orbit")
+    return {"direct_vs_indirect": d, "warnings": warnings}

@@ -236,13 +236,12 @@ def _run(sol, args, out: str) -> int:
         print(f"note: {note}")
     try:
         ver = verify_solution(sol, nodes=args.nodes, period=args.period, progress=Progress(),
-                              problem=problem)
+                              problem=problem, solution_path=args.solution)
     except (RuntimeError, ValueError, ArithmeticError) as exc:
         interrupt.check()
         print(f"verify: the tests failed numerically on the converged orbit: {exc}", file=sys.stderr)
         return 1
     rep = ver.to_dict()
-    rep["solution"] = os.path.abspath(args.solution)
     write_json(out, rep)
     if rep.get("interrupted"):
         print(f"verify: {interrupt.name()} after the orbit was closed (J = {rep['J']:.12g}, "

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.interrupt import check as check_interrupt
+from core.records import VerificationReport
 from .boundary import boundary_conditions
 from .flow import DenseOrbit
 from .hamiltonian import HamiltonianSystem
@@ -211,22 +212,22 @@ class Verification:
     converged: bool
     message: str
     orbit: Orbit | None
-    report: dict = field(default_factory=dict)
+    report: VerificationReport
     riccati: list = field(default_factory=list)
     transition: tuple | None = None
     dense: object = None          # the orbit's DenseOrbit, for reuse
 
     @property
     def verdict(self) -> str:
-        return self.report.get("verdict", "inconclusive")
+        return self.report.verdict
 
     @property
     def reason(self) -> str:
-        return self.report.get("reason", "")
+        return self.report.reason
 
     def to_dict(self) -> dict:
         """The report: plain numbers, lists and strings (what verification.json holds)."""
-        return self.report
+        return self.report.to_dict()
 
 
 def _curvatures(hs, orbit, cand, mono, Phi_grid, arc_grid, Phi_end) -> list:
@@ -475,4 +476,5 @@ def verify_orbit(hs: HamiltonianSystem, shot: ShootingResult, free_period: bool 
         "conditions": conditions, "direct_second_variation": direct,
         "verdict": verdict, "reason": reason,
     }
-    return Verification(bool(shot.success), shot.message, orbit, report, cands, transition, dense)
+    return Verification(bool(shot.success), shot.message, orbit, VerificationReport.from_dict(report),
+                        cands, transition, dense)
