@@ -20,7 +20,7 @@ from core.records import VerificationReport
 from core.solution import OrbitSolution, load_solution
 from .compare import direct_vs_indirect
 from .hamiltonian import HamiltonianSystem
-from .second_variation import solution_second_variation
+from transcription.second_variation import solution_second_variation
 from .shooting import ShootingResult, shoot, shoot_multiple
 from .sufficiency import Verification, indirect_applicability, verify_orbit
 from .verdict import verdict_of
