@@ -5,7 +5,7 @@ Usage: python benchmarks/bench_family.py [--members N]
 
 Each variant runs in its own process (the compiled library is chosen when a process first
 integrates): DOP853 compiled to C (the default), DOP853 with one CasADi call per step
-(PERIODIC_OC_COMPILE=0), SciPy's solve_ivp DOP853 (PERIODIC_OC_DOP853=scipy, the path
+(integrator dop853-python), SciPy's solve_ivp DOP853 (integrator scipy, the path
 before the compiled one), and CVODES for the corrector with the DOP853 polish.  Every member's
 closure is measured by an independent DOP853 pass (the member's own check).
 """
@@ -25,9 +25,8 @@ sys.path.insert(0, ROOT)
 
 VARIANTS = [
     ("DOP853 compiled to C (default)", {}, "dop853"),
-    ("DOP853, a CasADi call per step", {"PERIODIC_OC_COMPILE": "0"}, "dop853"),
-    ("SciPy solve_ivp DOP853 (before)", {"PERIODIC_OC_DOP853": "scipy", "PERIODIC_OC_COMPILE": "0"},
-     "dop853"),
+    ("DOP853, a CasADi call per step", {}, "dop853-python"),
+    ("SciPy solve_ivp DOP853 (before)", {}, "scipy"),
     ("CVODES corrector + DOP853 polish", {}, "cvodes"),
 ]
 

@@ -39,7 +39,6 @@ def main():
     from transcription.run import solve
     from verify.compiled import compiled_stepper
     from verify.dop853 import Dop853
-    from verify.flow import _scipy_dop853
     from verify.hamiltonian import HamiltonianSystem
     from verify.shooting import shoot
 
@@ -55,7 +54,7 @@ def main():
     rows = []
     for name, z0, fun, var in (("variational", zv, hs.variational_with_cost, True),
                                ("state", zs, hs.rhs_with_cost, False)):
-        (ref, _, _), t_scipy = timed(lambda: _scipy_dop853(hs, z0, T, L, var, False, 3e-14, 3e-14))
+        (ref, _, _), t_scipy = timed(lambda: hs.integrators.get("scipy").integrate(z0, T, L, var, False, 3e-14, 3e-14))
         err = lambda z: (np.abs(z[:n] - ref[:n]).max(), np.abs(z[n:n + n * n] - ref[n:n + n * n]).max() if var else np.nan)
         rows.append((name, "SciPy solve_ivp DOP853 (before)", 0.0, 0.0 if var else np.nan, t_scipy))
         stepper = Dop853(fun, z0.size, kind=ca.MX, dense_always=not var)

@@ -10,7 +10,7 @@ the verify command, whole process, median of N fresh processes.  Then:
 Runs optimize once to get the solution, then times the verify command (median of N runs,
 each a fresh process, imports included) with DOP853 compiled to C (the default; its library
 is compiled once, before the timing), with one CasADi call per step
-(PERIODIC_OC_COMPILE=0) and with SciPy's solve_ivp (PERIODIC_OC_DOP853=scipy, the
+(PERIODIC_OC_INTEGRATOR=dop853-python) and with SciPy's solve_ivp (PERIODIC_OC_INTEGRATOR=scipy, the
 path before issue 11); then the parts, in process, and the imports alone.
 """
 from __future__ import annotations
@@ -29,8 +29,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PROBLEMS = ["flat_earth", "glider_travel", "glider_loiter", "dynamic_soaring", "pumped_oscillator"]
 VARIANTS = [("DOP853 compiled to C (default)", {}),
-            ("DOP853, a CasADi call per step", {"PERIODIC_OC_COMPILE": "0"}),
-            ("SciPy solve_ivp DOP853 (before)", {"PERIODIC_OC_DOP853": "scipy", "PERIODIC_OC_COMPILE": "0"})]
+            ("DOP853, a CasADi call per step", {"PERIODIC_OC_INTEGRATOR": "dop853-python"}),
+            ("SciPy solve_ivp DOP853 (before)", {"PERIODIC_OC_INTEGRATOR": "scipy"})]
 
 
 def _times(cmd, env, repeat):

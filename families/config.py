@@ -150,7 +150,8 @@ def load_family_config(path: str) -> FamilyConfig:
     src = path
     text, data = read_yaml(path)
     check_document(src, data, TOP_KEYS)
-    integrator = check_string(src, "integrator", data.get("integrator", "dop853"), ("dop853", "cvodes"))
+    from verify.integrators import DEFAULT, METHODS
+    integrator = check_string(src, "integrator", data.get("integrator", DEFAULT), sorted(METHODS))
     name = check_run_name(src, data, path)
     start = _start(src, data, os.path.dirname(os.path.abspath(path)))
     directions, st = _settings(src, data)

@@ -106,7 +106,7 @@ def test_without_compilation_the_python_stepper_gives_the_same_orbit(monkeypatch
     hs = HamiltonianSystem(flat_system.problem)        # a fresh system: its steppers are chosen anew
     orbit = flat_shot.orbit
     arc = integrate_arc(hs, orbit.y0, orbit.level_values[0], orbit.durations[0], variational=True)
-    assert type(hs._dop853[True]).__name__ == "Dop853"
+    assert type(hs.integrators.get("dop853").stepper(True)).__name__ == "Dop853"
     ref = integrate_arc(hs, orbit.y0, orbit.level_values[0], orbit.durations[0], variational=True,
                         method="scipy")
     assert arc.nfev == ref.nfev
@@ -132,3 +132,34 @@ def test_optimize_and_verify_of_the_flat_case_load_neither_scipy_nor_matplotlib(
                 ["verify.cli", sol]):
         out = subprocess.run([sys.executable, "-c", probe, *cmd], capture_output=True, text=True, check=True)
         assert out.stdout.strip().splitlines()[-1] == "[]", (cmd[0], out.stdout[-300:], out.stderr[-300:])
+
+
+def test_every_integrator_is_chosen_by_name_and_gives_the_same_arc(monkeypatch, flat_system, flat_shot):
+    """The registry (verify/integrators.py): each method by its name, the system's choice
+    validated in one place, and CVODES handing samples and dense output to DOP853."""
+    from verify.flow import integrate_arc
+    from verify.hamiltonian import HamiltonianSystem
+    from verify.integrators import METHODS
+
+    hs = HamiltonianSystem(flat_system.problem)
+    orbit = flat_shot.orbit
+    args = (orbit.y0, orbit.level_values[0], orbit.durations[0])
+    ref = integrate_arc(hs, *args, variational=True, method="scipy")
+    for name in METHODS:
+        arc = integrate_arc(hs, *args, variational=True, method=name)
+        # DOP853 paths take the same steps (6e-14, above); CVODES at its tolerance 1e-14
+        # (measured 1e-13 on y and 1e-12 on Phi over this arc)
+        tol = 2e-12 if name == "cvodes" else 6e-14
+        assert np.max(np.abs(arc.y - ref.y) / (1 + np.abs(ref.y))) < tol, name
+        assert np.max(np.abs(arc.Phi - ref.Phi) / (1 + np.abs(ref.Phi))) < 10 * tol, name
+    hs.integrator = "cvodes"
+    assert hs.integrators.for_pass(variational=True, dense=False) == "cvodes"
+    assert hs.integrators.for_pass(variational=True, dense=True) == "dop853"
+    assert integrate_arc(hs, *args, dense=True).dense is not None
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        hs.integrator = "rk4"
+    monkeypatch.setenv("PERIODIC_OC_INTEGRATOR", "dop853-python")
+    assert HamiltonianSystem(flat_system.problem).integrator == "dop853-python"
+    monkeypatch.setenv("PERIODIC_OC_INTEGRATOR", "euler")
+    with pytest.raises(ValueError, match="PERIODIC_OC_INTEGRATOR"):
+        HamiltonianSystem(flat_system.problem)

@@ -153,7 +153,7 @@ WARM_MU = 1e-8
 HOMOTOPY_MU = 1e-5
 
 
-def ipopt_options(extra: dict | None, warm_start) -> dict:
+def merged_ipopt_options(extra: dict | None, warm_start) -> dict:
     """Ipopt's options; warm_start is False, True (barrier WARM_MU) or the barrier to start at."""
     opts = {
         "ipopt.hessian_approximation": "exact",
@@ -226,7 +226,7 @@ class PeriodicCollocationNLP:
     ipopt_options : dict, optional
     warm_start : bool or float
         Use Ipopt's warm-start settings (the guess carries multipliers); a number is the
-        barrier parameter to start at (ipopt_options).
+        barrier parameter to start at (merged_ipopt_options).
     free_switched : bool
         The switched symbol becomes a bounded control between its lowest and
         highest level at every point (the structure-detection problem); its
@@ -265,7 +265,7 @@ class PeriodicCollocationNLP:
         self.n_defects = problem.n_x * grid.n
         self.n_path = problem.g_path.numel() * grid.n
         self.scaling = scaling
-        self._options = globals()["ipopt_options"](ipopt_options, warm_start)
+        self._options = merged_ipopt_options(ipopt_options, warm_start)
         self._build_solver = build_solver
         self.solver = None
         self.build_seconds = time.perf_counter() - t0

@@ -7,7 +7,6 @@ integrates them at tight tolerances, compiled to C where a compiler is at hand
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import casadi as ca
@@ -18,29 +17,6 @@ from .hamiltonian import HamiltonianSystem
 
 DEFAULT_RTOL = 3e-14
 DEFAULT_ATOL = 3e-14
-# DOP853 is the default everywhere.  CVODES (Adams) integrates the variational
-# equation with y to 1e-13 and Phi to 1e-12 on the flat optimum's first arc, 18x
-# slower than compiled DOP853 (benchmarks/bench_integrators.py), and over whole
-# families its closure scatters up to 1e-10, so it is opt-in: hs.integrator = "cvodes".
-CVODES_TOL = 1e-14
-
-
-def _cvodes_variational(hs: HamiltonianSystem):
-    """A cached CasADi CVODES integrator of the augmented variational system."""
-    I = getattr(hs, "_cvodes_variational", None)
-    if I is None:
-        N_Y = hs.n_y
-        z = ca.SX.sym("z", 2 * N_Y + N_Y * N_Y + 1 + hs.n_aux)
-        p = ca.SX.sym("p", 2)            # (T, arc length): integrate over [0, 1]
-        ode = p[1] * hs.variational_with_cost(z, p[0])
-        I = ca.integrator("variational", "cvodes", {"x": z, "p": p, "ode": ode}, 0.0, 1.0,
-                          {"abstol": CVODES_TOL, "reltol": CVODES_TOL,
-                           "linear_multistep_method": "adams", "max_num_steps": 20000,
-                           "disable_internal_warnings": True})
-        hs._cvodes_variational = I
-    return I
-
-
 @dataclass
 class ArcResult:
     """Flow of one arc.
@@ -74,17 +50,6 @@ class ArcResult:
     aux: np.ndarray | None = None
 
 
-def _wrap(fun, T):
-    call = fun.call
-    Tv = float(T)
-
-    def rhs(_r, z):
-        check_interrupt()
-        return np.asarray(call([z, Tv])[0]).ravel()
-
-    return rhs
-
-
 def initial_z(hs: HamiltonianSystem, y0, T, variational: bool, aux_guess=None) -> np.ndarray:
     """The integrator's start: y, (Phi = I, the cost 0 and its sensitivity 0,) and last the
     carried states (u*(y0) for an implicit control)."""
@@ -112,77 +77,31 @@ def integrate_arc(hs: HamiltonianSystem, y0, T: float, length: float, *, variati
     aux_guess: where the implicit control's Newton solve at y0 starts (by default the
     nearest known control).
 
-    method: "cvodes", "dop853" (the one-call-per-step stepper of dop853.py) or "scipy"
-    (solve_ivp's DOP853, the reference); by default hs.integrator ("dop853" unless
-    set) for a plain variational pass, and DOP853 whenever samples or dense
-    output are asked for.
+    method: a name of verify/integrators.py's METHODS; by default the system's
+    (hs.integrator), on DOP853 where that method cannot give samples or dense output.
     """
     check_interrupt()
     y0 = np.asarray(y0, dtype=float)
-    if method is None:
-        wants_cvodes = getattr(hs, "integrator", "dop853") == "cvodes"
-        method = "cvodes" if wants_cvodes and variational and not dense and t_eval is None \
-            else "dop853"
+    wants_samples = dense or t_eval is not None
+    name = hs.integrators.for_pass(variational, wants_samples, method)
     if length <= 0:
         raise ValueError(f"arc length must be positive, got {length}")
-    z0 = initial_z(hs, y0, T, variational, aux_guess)
-    if method == "cvodes":
-        if not variational or dense or t_eval is not None:
-            raise ValueError("the CVODES path integrates the variational system end to end only")
-        try:
-            z = np.asarray(_cvodes_variational(hs)(x0=z0, p=[float(T), float(length)])["xf"]).ravel()
-        except RuntimeError as exc:
-            check_interrupt()
-            raise RuntimeError(f"arc integration failed: {exc}") from None
-        return arc_result(hs, z, True, 0)
     if t_eval is not None and t_eval[-1] != length:
         raise ValueError("t_eval must end at the arc length, so the last sample is the arc's end")
-    if method == "dop853" and os.environ.get("PERIODIC_OC_DOP853") == "scipy":
-        method = "scipy"        # the pre-compiled reference path, for the benchmarks
-    if method == "scipy":
-        z, nfev, dense_out = _scipy_dop853(hs, z0, T, length, variational, dense or t_eval is not None,
-                                           rtol, atol)
-    else:
-        try:
-            z, nfev, dense_out = _stepper(hs, variational).integrate(
-                z0, float(T), float(length), rtol, atol, dense=dense or t_eval is not None)
-        except RuntimeError as exc:
-            check_interrupt()
-            raise RuntimeError(f"arc integration failed: {exc}") from None
+    z0 = initial_z(hs, y0, T, variational, aux_guess)
+    try:
+        z, nfev, dense_out = hs.integrators.get(name).integrate(z0, T, length, variational,
+                                                                wants_samples, rtol, atol)
+    except RuntimeError as exc:
+        check_interrupt()
+        raise RuntimeError(f"arc integration failed: {exc}") from None
+    if name == "cvodes":
+        return arc_result(hs, z, True, 0)
     samples = None
     if t_eval is not None:
         samples = dense_out(np.asarray(t_eval, float))
         samples[:, -1] = z
     return arc_result(hs, z, variational, nfev, dense_out if dense else None, samples)
-
-
-def _stepper(hs: HamiltonianSystem, variational: bool):
-    """The system's DOP853 integrator (cached): compiled to C where a compiler is at hand
-    (verify/compiled.py), else one CasADi call per step (verify/dop853.py)."""
-    cache = hs.__dict__.setdefault("_dop853", {})
-    if variational not in cache:
-        from .compiled import compiled_steppers
-        from .dop853 import Dop853
-        # Both at once: every verification and family uses both, and their libraries then
-        # compile side by side (0.8 s instead of 1.5 s on first use of a problem).
-        funs = {True: hs.variational_with_cost, False: hs.rhs_with_cost}
-        specs = [(funs[v], funs[v].size1_in(0), not v) for v in (True, False)]
-        built = compiled_steppers(specs)
-        for v, spec, stepper in zip((True, False), specs, built):
-            cache.setdefault(v, stepper or Dop853(spec[0], spec[1], kind=ca.MX, dense_always=spec[2]))
-    return cache[variational]
-
-
-def _scipy_dop853(hs, z0, T, length, variational, dense, rtol, atol):
-    """SciPy's solve_ivp DOP853 with the RHS called from Python (the reference of the
-    stepper above; 8x slower)."""
-    from scipy.integrate import solve_ivp
-    fun = _wrap(hs.variational_with_cost if variational else hs.rhs_with_cost, T)
-    sol = solve_ivp(fun, (0.0, float(length)), z0, method="DOP853", rtol=rtol, atol=atol,
-                    dense_output=dense)
-    if not sol.success:
-        raise RuntimeError(f"arc integration failed: {sol.message}")
-    return sol.y[:, -1], sol.nfev, sol.sol
 
 
 class DenseOrbit:

@@ -19,6 +19,7 @@ import numpy as np
 
 from problems import PeriodicProblem
 from .implicit_control import ControlSolver, Pointwise, control_rate, polished
+from .integrators import Integrators
 
 
 def symplectic_K(n: int) -> np.ndarray:
@@ -65,6 +66,15 @@ class HamiltonianSystem:
     ell, f, f_x, ell_x : the running cost, the (augmented) dynamics and their x-Jacobians
     """
 
+    @property
+    def integrator(self) -> str:
+        """The name of the system's integrator (verify/integrators.py METHODS)."""
+        return self.integrators.method
+
+    @integrator.setter
+    def integrator(self, name: str) -> None:
+        self.integrators.method = name
+
     def __init__(self, problem: PeriodicProblem, control_guess=None, elimination: str = "auto",
                  control_samples=None):
         """control_guess: where Newton's method starts when nothing better is known;
@@ -91,7 +101,7 @@ class HamiltonianSystem:
             self._closed_form()
         else:
             self._newton(control_guess, control_samples)
-        self.integrator = "dop853"   # or "cvodes" (verify/flow.py)
+        self.integrators = Integrators(self)
         # The problem's own size of J (the NLP's objective scale), a floor of the scale that
         # H = J and H's constancy are judged at when J is ~0 (set by verify.api.system_for).
         self.J_scale = 0.0
