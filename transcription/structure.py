@@ -1,4 +1,4 @@
-"""Finding the thrust-switch structure of an orbit.
+"""Finding the switch structure of an orbit.
 
 A single-phase NLP treats the thrust as a bounded control; since the
 Hamiltonian is linear in T, the solution is bang-bang and shows its arcs.
@@ -56,9 +56,9 @@ class Structure:
     rapid_switching : list of dict
         Intervals with many switches close together (a possible singular arc).
     interior_switched_points : int
-        Grid points where the thrust is strictly between its bounds.
+        Grid points where the switched symbol is strictly between its levels.
     switched_agrees : bool
-        The thresholded thrust agrees with the sign of H_T on every arc.
+        The thresholded level agrees with the sign of H_T on every arc.
     """
 
     levels: list
