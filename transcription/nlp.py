@@ -246,8 +246,9 @@ class PeriodicCollocationNLP:
     def __init__(self, problem: PeriodicProblem, grid: OrbitGrid, level_values, bounds=None,
                  ipopt_options=None, warm_start: bool = False, free_switched: bool = False,
                  anchor=None, build_solver: bool = True, scaling="auto",
-                 piecewise_constant: bool = False):
+                 piecewise_constant: bool = False, shared: dict | None = None):
         t0 = time.perf_counter()
+        self._shared = {} if shared is None else shared
         level_values = np.full(grid.n_phases, np.nan) if free_switched else \
             np.asarray(level_values, dtype=float)
         if level_values.shape != (grid.n_phases,):
@@ -333,6 +334,32 @@ class PeriodicCollocationNLP:
         return defects - F * ca.repmat(dr_dtau, pr.n_x, 1)
 
     def _symbolic_problem(self, z_scale=None):
+        """(z, J, g, lbg, ubg); the expressions are built once per structure and scales and
+        shared through the run's cache (the stages of a run solve the same NLP with other
+        bounds and Ipopt options)."""
+        key = self._structure_key(z_scale)
+        if key not in self._shared:
+            self._forget_other_meshes(key)
+            self._shared[key] = self._expressions(z_scale)
+        z, J, g = self._shared[key]
+        lbg, ubg = self._constraint_bounds()
+        return z, J, g, lbg, ubg
+
+    def _structure_key(self, z_scale=None, *more) -> tuple:
+        """What the expressions depend on: the grid, the levels, the switched symbol free or
+        not, the piecewise-constant controls, a period row, and the scales of z."""
+        grid = tuple((ph.fractions.tobytes(), ph.degrees.tobytes()) for ph in self.grid.phases)
+        return (id(self.problem), grid, np.asarray(self.level_values).tobytes(), self.free_switched,
+                self.piecewise_constant, "period" in self.bounds,
+                None if z_scale is None else np.asarray(z_scale).tobytes()) + more
+
+    def _forget_other_meshes(self, key: tuple) -> None:
+        """Keep the shared expressions of one mesh and structure only: a refined mesh never
+        comes back, and the graphs of 4096 points weigh tens of MB."""
+        for old in [k for k in self._shared if k[:6] != key[:6]]:
+            del self._shared[old]
+
+    def _expressions(self, z_scale=None) -> tuple:
         grid, pr, L = self.grid, self.problem, self.layout
         z, durations, X, U, X_end, p = self._symbols(z_scale)
         selector = np.zeros((L.n, L.P))
@@ -346,25 +373,32 @@ class PeriodicCollocationNLP:
         period = ca.sum1(durations)
         J = pr.mayer_function(p, period) + ca.sum2(dr_dtau * ca.DM(grid.weights).T * ell) / period
         g = [ca.vec(self._defects(X, X_end, F, dr_dtau))]
+        if pr.path_names:
+            g.append(ca.vec(pr.path_function.map(L.n)(X, U_smooth, P_rep, T_row)))
+        if "period" in self.bounds:
+            g.append(period)
+        if self.piecewise_constant:
+            g.append(ca.vec(ca.mtimes(U_smooth, self._segment_differences().T)))
+        return z, J, ca.vertcat(*g)
+
+    def _constraint_bounds(self) -> tuple:
+        """lbg, ubg in the order of g's rows (_expressions)."""
+        pr, L = self.problem, self.layout
         lbg, ubg = [np.zeros(pr.n_x * L.n)], [np.zeros(pr.n_x * L.n)]
         if pr.path_names:
-            G = pr.path_function.map(L.n)(X, U_smooth, P_rep, T_row)
-            g.append(ca.vec(G))
             lo = np.array([self.bounds[n][0] for n in pr.path_names])
             hi = np.array([self.bounds[n][1] for n in pr.path_names])
             lbg.append(np.tile(lo, L.n))
             ubg.append(np.tile(hi, L.n))
         if "period" in self.bounds:
             self.period_row = int(sum(np.size(v) for v in lbg))
-            g.append(period)
             lbg.append([self.bounds["period"][0]])
             ubg.append([self.bounds["period"][1]])
         if self.piecewise_constant:
-            E = self._segment_differences()
-            g.append(ca.vec(ca.mtimes(U_smooth, E.T)))
-            lbg.append(np.zeros(pr.n_u * E.shape[0]))
-            ubg.append(np.zeros(pr.n_u * E.shape[0]))
-        return z, J, ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
+            n_diff = pr.n_u * self._segment_differences().shape[0]
+            lbg.append(np.zeros(n_diff))
+            ubg.append(np.zeros(n_diff))
+        return np.concatenate(lbg), np.concatenate(ubg)
 
     def _segment_differences(self) -> ca.DM:
         """Rows u_k - u_first(k) for every point k after the first of its segment: the
@@ -494,7 +528,11 @@ class PeriodicCollocationNLP:
         options = dict(self._options)
         if options.get("ipopt.hessian_approximation") == "exact":
             # Assembled node by node (hessian.py): CasADi's own grows with the square of the mesh.
-            options["hess_lag"] = lagrangian_hessian(self, self.z_scale, self.g_scale, self.f_scale)
+            key = self._structure_key(self.z_scale, "hessian", np.asarray(self.g_scale).tobytes(),
+                                      float(self.f_scale))
+            if key not in self._shared:
+                self._shared[key] = lagrangian_hessian(self, self.z_scale, self.g_scale, self.f_scale)
+            options["hess_lag"] = self._shared[key]
         self.solver = ca.nlpsol("periodic_" + self.problem.name, "ipopt",
                                 {"x": zs, "f": f / self.f_scale, "g": g / ca.DM(self.g_scale)},
                                 options)

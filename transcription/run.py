@@ -68,6 +68,9 @@ class Session:
     def __init__(self, cfg: RunConfig):
         self.cfg, self.stages, self.build = cfg, [], 0.0
         self.scaling = None if cfg.scaling is None else dict(cfg.scaling)
+        # The NLP's expressions and Hessian, built once per mesh, structure and scales and
+        # shared by every solve there (the fixed- and free-period stages, the widened boxes)
+        self.shared = {}
 
     def solve(self, grid, values, guess: Guess, stage: str, bounds=None, max_iter=None,
               tol=None, **kw) -> NLPResult:
@@ -81,7 +84,7 @@ class Session:
                                      self.cfg.bounds if bounds is None else bounds,
                                      solver, scaling=self.scaling,
                                      piecewise_constant=self.cfg.mesh_controls == "piecewise_constant",
-                                     **kw)
+                                     shared=self.shared, **kw)
         result = nlp.solve(guess)
         self.scaling = nlp.scaling          # from the first solve on: the scales in full
         self.build += nlp.build_seconds
