@@ -5,7 +5,7 @@ trace_family, FamilyResult, FamilyConfig, load_family_config, write_family.
 """
 __all__ = ["trace_family", "FamilyResult", "FamilyConfig", "load_family_config", "write_family"]
 
-_WHERE = {"trace_family": "run", "FamilyResult": "run", "FamilyConfig": "config",
+_WHERE = {"trace_family": "run", "FamilyResult": "result", "FamilyConfig": "config",
           "load_family_config": "config", "write_family": "store"}
 
 

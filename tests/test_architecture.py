@@ -63,3 +63,13 @@ def test_the_census_sees_what_it_forbids(census, tmp_path, monkeypatch):
     assert any(cyc[0] in ("families.members", "families.parameter") for cyc in c["cycles"])
     assert ("sweeps.store", "transcription.extra_util") in c["infrastructure"]
     assert any(name == "peak_altitude_mach" for _, _, name in c["cruise_names"])
+
+
+@pytest.mark.parametrize("package", ["transcription", "verify", "families", "sweeps", "problems"])
+def test_every_public_name_of_a_package_resolves(package):
+    """The packages' lazy public names point at modules that exist (a module moved to core
+    left `from transcription import save_solution` pointing at nothing)."""
+    import importlib
+    mod = importlib.import_module(package)
+    for name in mod.__all__:
+        assert getattr(mod, name) is not None, (package, name)

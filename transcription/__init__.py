@@ -8,12 +8,13 @@ __all__ = ["optimize", "RunResult", "RunConfig", "load_config", "parse_config", 
            "load_solution", "save_solution"]
 
 _WHERE = {"optimize": "api", "RunResult": "run", "RunConfig": "config", "load_config": "config",
-          "parse_config": "config", "OrbitSolution": "solution", "load_solution": "solution",
-          "save_solution": "solution"}
+          "parse_config": "config", "OrbitSolution": "core.solution", "load_solution": "core.solution",
+          "save_solution": "core.solution"}
 
 
 def __getattr__(name):
     if name in _WHERE:
         import importlib
-        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+        where = _WHERE[name]
+        return getattr(importlib.import_module(where if "." in where else f"{__name__}.{where}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
