@@ -1,5 +1,6 @@
 """The indirect verifier on the flat-Earth optimum, and checks of its machinery."""
 import json
+import os
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from verify.monodromy import jump_matrix, monodromy, symplectic_defect
 from verify.riccati import candidates, riccati_rhs
 from verify.shooting import shoot
 from verify.sufficiency import period_sensitivity, verify_orbit
+from .conftest import ROOT
 
 
 def test_flat_optimum_closes_to_machine_precision(flat_verification):
@@ -389,3 +391,47 @@ def test_ctrl_c_after_the_orbit_is_closed_keeps_it(flat_run, tmp_path, capsys, m
     assert rep["interrupted"] and rep["converged"] and rep["verdict"] == "inconclusive"
     assert rep["J"] == pytest.approx(flat_run[0].summary["J"], rel=1e-12)
     assert "interrupted after the orbit was closed" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def mach_capped():
+    """The flat optimum pressed against M <= 6 (its free peak is M = 6.38): verify's direct
+    route, with re-solves of the stored orbit."""
+    import yaml
+    from transcription import optimize
+    from transcription.config import parse_config
+    data = yaml.safe_load(open(os.path.join(ROOT, "configs", "flat_earth.yaml")))
+    data["bounds"]["M"] = [4.0, 6.0]
+    data["solver"]["print_level"] = 0
+    res = optimize(parse_config(data, "mach_capped", os.path.join(ROOT, "configs")))
+    assert res.summary["status"] == "optimal" and "M upper" in res.summary["active_bounds"]
+    return res.solution
+
+
+def test_a_re_solve_that_fails_from_a_cold_barrier_starts_again_from_the_stored_orbit(mach_capped):
+    """With 15 iterations allowed, the cold re-solve (23 needed) fails and the one from the
+    stored point with a small barrier (11 needed) comes back to it: the reduced Hessian is
+    that of the stored orbit (a sweep point against M = 10 ended in an IndexError when its
+    cold re-solve went to steady cruise)."""
+    import dataclasses
+    from verify import verify_solution
+    sol = dataclasses.replace(mach_capped, record=dataclasses.replace(
+        mach_capped.record, solver=dict(mach_capped.record.solver, max_iter=15)))
+    rep = verify_solution(sol).report
+    assert [r["start"] for r in rep["first_order"]["resolves"]] == ["warm", "warm"]
+    assert all(r["status"] == "optimal" for r in rep["first_order"]["resolves"])
+    assert abs(rep["first_order"]["resolves"][0]["J"] - sol.J) <= 1e-12 * sol.J
+    assert rep["direct_second_variation"]["positive"] and rep.verdict == "inconclusive"
+
+
+def test_a_re_solve_that_does_not_come_back_to_the_stored_orbit_gives_no_curvature(mach_capped):
+    """A stored J that is not its orbit's (an edited file): no re-solve returns to it, so the
+    direct second variation says nothing and the verdict names the failed re-solves."""
+    import dataclasses
+    from verify import verify_solution
+    rep = verify_solution(dataclasses.replace(mach_capped, J=mach_capped.J * 1.01)).report
+    assert [r["status"] for r in rep["first_order"]["resolves"]] == ["another_orbit"] * 2
+    sv = rep["direct_second_variation"]
+    assert not sv["positive"] and not sv["negative"]
+    assert rep.verdict == "inconclusive"
+    assert rep.reason.startswith("the direct re-solve did not converge: another_orbit on")

@@ -81,7 +81,7 @@ def null_space(A: np.ndarray) -> np.ndarray:
     took 9 s at 1900 x 1500 where the pivoted QR takes a third of that).
     """
     m, n = A.shape
-    if m == 0:
+    if m == 0 or n == 0:
         return np.eye(n)
     # The factorizations are the longest single calls of a verification (a second at 300
     # points): in a thread, so that Ctrl-C or SIGTERM stops them within 0.1 s.
@@ -167,25 +167,54 @@ def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = 
                               progress=None) -> dict:
     """The reduced-Hessian test of a stored direct solution: re-solved on its own mesh and on
     a finer one, the active constraints taken from each solve.  A single-arc orbit with no
-    fixed start has its phase held, as in the run (its sliding is not a zero of curvature)."""
-    from .guess import guess_from_solution
-    from .run import phase_anchor
+    fixed start has its phase held, as in the run (its sliding is not a zero of curvature).
+    A mesh whose re-solve does not come back to the stored orbit gives no curvature (the
+    test is then neither positive nor negative)."""
     say = progress or (lambda text: None)
     results, resolves = [], []
     for grid in (sol.grid, refined_grid(sol.grid)):
         say(f"re-solving the solution on {grid.n} points")
-        guess = guess_from_solution(grid, sol, problem)
-        nlp = PeriodicCollocationNLP(problem, grid, sol.level_values, bounds,
-                                     dict(solver or {}, print_level=0), warm_start=False,
-                                     anchor=phase_anchor(problem, grid, guess),
-                                     piecewise_constant=piecewise(sol))
-        res = nlp.solve(guess)
-        resolves.append({"n_points": int(grid.n), "status": res.status, "J": res.J,
-                         "active_bounds": res.active_bounds})
-        say(f"the reduced Hessian on {grid.n} points")
-        r = reduced_hessian(nlp, res.z, res.lam_g, res.lam_x)
-        r["status"] = res.status
+        nlp, res, start = _resolve(problem, sol, grid, bounds, solver)
+        back = res.status == "optimal" and _same_orbit(res, sol)
+        resolves.append({"n_points": int(grid.n), "status": res.status if back or res.status != "optimal"
+                         else "another_orbit", "J": res.J, "active_bounds": res.active_bounds,
+                         "start": start})
+        if back:
+            say(f"the reduced Hessian on {grid.n} points")
+            r = reduced_hessian(nlp, res.z, res.lam_g, res.lam_x)
+        else:
+            r = {"n_points": int(grid.n), "kkt_residual": float("nan"), "lowest_scaled": [float("nan")],
+                 "negative_count": 0, "null_space_dimension": 0, "active_inequalities": 0}
+        r["status"] = resolves[-1]["status"]
         results.append(r)
     out = two_mesh_summary(results)
     out["resolves"] = resolves
     return out
+
+
+def _resolve(problem, sol, grid, bounds, solver) -> tuple:
+    """(nlp, result, start) of the stored solution solved again on `grid`: from a cold
+    barrier first (the multipliers found afresh), and where that ends elsewhere or fails, from
+    the stored point with a small barrier (a cold barrier can push an orbit that rides a bound
+    off it and on to another optimum: the flat cruise at T_max = 58000 lb, K = 0.6 went to
+    steady cruise)."""
+    from .guess import guess_from_solution
+    from .nlp import HOMOTOPY_MU
+    from .run import phase_anchor
+    guess = guess_from_solution(grid, sol, problem)
+    for warm, start in ((False, "cold"), (HOMOTOPY_MU, "warm")):
+        nlp = PeriodicCollocationNLP(problem, grid, sol.level_values, bounds,
+                                     dict(solver or {}, print_level=0), warm_start=warm,
+                                     anchor=phase_anchor(problem, grid, guess),
+                                     piecewise_constant=piecewise(sol))
+        res = nlp.solve(guess)
+        if res.status == "optimal" and _same_orbit(res, sol):
+            break
+    return nlp, res, start
+
+
+def _same_orbit(res, sol) -> bool:
+    """The re-solve's J is the stored orbit's, to the mesh error the run estimated (a
+    refined mesh moves J by about that much) and never closer than 1e-6 relative."""
+    tol = max(1e-6, 10.0 * float(sol.record.mesh_error or 0.0))
+    return abs(res.J - sol.J) <= tol * max(1.0, abs(sol.J))

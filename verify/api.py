@@ -206,9 +206,12 @@ def verify_direct(problem, sol: OrbitSolution, active: list, progress=None) -> V
            if "fraction_of_period" in a else f"{a['name']} is active (on its bound)"
            for a in where] + ["the paper's conditions assume smooth unconstrained controls and "
                               "bang-bang switches"]
-    verdict, reason = verdict_of(resolved, "the direct re-solve failed", necessary, [], why,
-                                 sv["positive"])
-    kkt = max(m["kkt_residual"] for m in sv["meshes"])
+    failed = ", ".join(f"{r['status']} on {r['n_points']} points" for r in sv["resolves"]
+                       if r["status"] != "optimal")
+    verdict, reason = verdict_of(resolved, failed, necessary, [], why, sv["positive"],
+                                 closed_by="the direct re-solve")
+    kkt = max((m["kkt_residual"] for m in sv["meshes"] if np.isfinite(m["kkt_residual"])),
+              default=float("nan"))     # a mesh whose re-solve failed has none
     report = {"converged": resolved, "message": "direct verification (active constraints)",
               "kkt_residual": kkt, "first_order": {"pass": bool(resolved), "kkt_residual": kkt,
                                                    "resolves": sv["resolves"]},

@@ -19,7 +19,8 @@ VERDICTS = ("locally_minimizing", "not_minimizing", "inconclusive")
 
 
 def verdict_of(converged: bool, message: str, necessary_failures: list, failed_sufficient: list,
-               not_applicable: list, direct_positive: bool | None) -> tuple:
+               not_applicable: list, direct_positive: bool | None,
+               closed_by: str = "shooting") -> tuple:
     """(verdict, reason).
 
     Parameters
@@ -34,6 +35,8 @@ def verdict_of(converged: bool, message: str, necessary_failures: list, failed_s
         Why the paper's sufficient conditions do not apply (empty when they do).
     direct_positive : bool or None
         The direct reduced Hessian is positive definite on both meshes (None: not run).
+    closed_by : str
+        What closes the extremal ("shooting", or "the direct re-solve"), for the reason.
     """
     support = ("; the direct reduced Hessian is positive definite on both meshes, which supports "
                "but does not prove a minimum")
@@ -41,7 +44,7 @@ def verdict_of(converged: bool, message: str, necessary_failures: list, failed_s
                  "a converged descent direction (a direction of ~zero curvature, such as a "
                  "continuum of optima)")
     if not converged:
-        return "inconclusive", f"shooting did not converge: {message}"
+        return "inconclusive", f"{closed_by} did not converge: {message}"
     if necessary_failures:
         return "not_minimizing", "; ".join(necessary_failures)
     if not_applicable:
