@@ -29,7 +29,7 @@ class FamilyConfig:
     plots: bool
     text: str = ""
     start_fix: str = "H_equals_J"
-    integrator: str = "dop853"
+    integrator: str | None = None          # None: the system's default
     period_doubling: str | None = None     # a family.npz to branch from
     pd_event: int = 0
     pd_epsilon: float = 0.01
@@ -111,7 +111,9 @@ def _settings(src, data) -> tuple:
     if not st.min_step <= st.step <= st.max_step:
         raise ConfigError(src, "continuation.step", "min_step <= step <= max_step", st.step)
     lim = data.get("limits") or {}
-    own = sorted(set(lim) - {"label", "H"}) if isinstance(lim, dict) else []
+    # One word of the problem's own for its label (a string: any other key is unknown).
+    own = sorted(k for k in lim if isinstance(k, str) and k.isidentifier() and k not in ("label", "H")) \
+        if isinstance(lim, dict) else []
     lim = check_mapping(src, "limits", data.get("limits"), {"label", "H"} | set(own[:1]))
     if own and "label" in lim:
         raise ConfigError(src, "limits", f"limits.label or limits.{own[0]} (the problem's name "
@@ -150,8 +152,11 @@ def load_family_config(path: str) -> FamilyConfig:
     src = path
     text, data = read_yaml(path)
     check_document(src, data, TOP_KEYS)
-    from verify.integrators import DEFAULT, METHODS
-    integrator = check_string(src, "integrator", data.get("integrator", DEFAULT), sorted(METHODS))
+    from verify.integrators import METHODS
+    # Without the key, the system's default (verify/integrators.py: dop853, or the process's
+    # PERIODIC_OC_INTEGRATOR).
+    integrator = check_string(src, "integrator", data["integrator"], sorted(METHODS)) \
+        if "integrator" in data else None
     name = check_run_name(src, data, path)
     start = _start(src, data, os.path.dirname(os.path.abspath(path)))
     directions, st = _settings(src, data)

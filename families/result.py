@@ -59,3 +59,23 @@ class FamilyResult:
     @property
     def label(self) -> str:
         return label_name(self.hs.problem) if self.hs is not None else "label"
+
+    def to_dict(self) -> dict:
+        """The family summary (what summary.json holds)."""
+        ms, label = self.members, self.label
+        kinds = lambda k: [e for e in self.events if e["kind"] == k]
+        return {
+            "complete": bool(self.complete), "members": len(ms), "label": label,
+            "crossings": [c.as_dict(label) for c in self.crossings],
+            "failed_crossings": self.failed_crossings,
+            "folds": [e["label"] for e in kinds("fold")],
+            "unit_circle_events": kinds("unit_circle"),
+            "switch_structure_events": kinds("switch_structure"),
+            "legendre_clebsch_events": kinds("legendre_clebsch"),
+            "branches": self.stops,
+            "label_range": [float(min(m.label for m in ms)), float(max(m.label for m in ms))],
+            "max_closure": float(max(m.closure for m in ms)),
+            "max_H_variation": float(max(m.H_variation for m in ms)),
+            "min_H_uu": float(min(m.min_H_uu for m in ms)),
+            "seconds": self.seconds, "seconds_per_member": self.seconds / max(len(ms), 1),
+        }

@@ -37,7 +37,8 @@ def period_doubling_start(cfg: FamilyConfig, log=print):
     key = list(zip(fam["branch"].tolist(), fam["index"].tolist()))
     a, b = key.index((e["branch"], e["index"] - 1)), key.index((e["branch"], e["index"]))
     hs = HamiltonianSystem(problem)
-    hs.integrator = cfg.integrator
+    if cfg.integrator:
+        hs.integrator = cfg.integrator
     values = np.asarray(fam["level_values"], float)
     v = lambda i: np.concatenate([fam["y0"][i], fam["arc_lengths"][i], [fam["H"][i]]])
     v_bif, Phi, mu = locate_period_doubling(hs, v(a), v(b), values)
@@ -90,6 +91,7 @@ def _start_solution(cfg: FamilyConfig):
             run_cfg = load_config(cfg.start_config)
         except ConfigError as exc:
             raise ConfigError(cfg.path, "start.config", "a valid run config", str(exc)) from None
+        check_label_words(cfg.path, cfg.settings, run_cfg.problem)    # before the solve
         run_cfg.solver["print_level"] = 0
         res = solve(run_cfg)
         from core.records import is_stored
@@ -138,7 +140,8 @@ def start_orbit(cfg: FamilyConfig, log=print):
         raise ConfigError(cfg.path, key, "a problem whose extremals form a family in H (without "
                           "design parameters, with a free period; continuation.parameter follows "
                           "the optimum of any problem by direct solves)", "; ".join(blockers))
-    hs.integrator = cfg.integrator
+    if cfg.integrator:
+        hs.integrator = cfg.integrator
     if cfg.start_fix == "H":
         y0 = np.concatenate([sol.X[:, 0], sol.lam[:, 0]])
         shot = shoot(hs, y0, sol.durations, sol.level_values, sol.levels, H_target=cfg.start_H)

@@ -33,26 +33,6 @@ def _numeric_extras(run: FamilyResult) -> list:
     return names
 
 
-def family_summary(run: FamilyResult) -> dict:
-    ms, label = run.members, run.label
-    kinds = lambda k: [e for e in run.events if e["kind"] == k]
-    return {
-        "complete": bool(run.complete), "members": len(ms), "label": label,
-        "crossings": [c.as_dict(label) for c in run.crossings],
-        "failed_crossings": run.failed_crossings,
-        "folds": [e["label"] for e in kinds("fold")],
-        "unit_circle_events": kinds("unit_circle"),
-        "switch_structure_events": kinds("switch_structure"),
-        "legendre_clebsch_events": kinds("legendre_clebsch"),
-        "branches": run.stops,
-        "label_range": [float(min(m.label for m in ms)), float(max(m.label for m in ms))],
-        "max_closure": float(max(m.closure for m in ms)),
-        "max_H_variation": float(max(m.H_variation for m in ms)),
-        "min_H_uu": float(min(m.min_H_uu for m in ms)),
-        "seconds": run.seconds, "seconds_per_member": run.seconds / max(len(ms), 1),
-    }
-
-
 def family_arrays(run: FamilyResult) -> dict:
     ms = run.members
     ev = np.array([m.eigenvalues for m in ms])
@@ -114,7 +94,7 @@ def write_family(run: FamilyResult, cfg, out: str) -> dict:
     os.makedirs(out, exist_ok=True)
     write_atomic(os.path.join(out, "family.npz"), npz_bytes(family_arrays(run)))
     write_atomic(os.path.join(out, "family.csv"), family_csv(run).encode())
-    summary = family_summary(run)
+    summary = run.to_dict()
     for c, entry in zip(run.crossings, summary["crossings"]):
         d = os.path.join(out, "crossings", str(c.index))
         sol = orbit_to_solution(run.hs, c.orbit, extra={"family": cfg.name,

@@ -26,6 +26,10 @@ import os
 from contextlib import contextmanager
 
 TRUST_ENV = "PERIODIC_OC_TRUST_FILE"
+# Where the tool kept its trust file before it was renamed: still read (never written), so
+# that sources a user trusted then stay trusted.
+LEGACY_TRUST_ENV = "PERIODIC_CRUISE_TRUST_FILE"
+LEGACY_TRUST_DIR = "periodic-cruise"
 MAX_SOURCE_BYTES = 4 * 1024 * 1024      # a problem file is a page of Python, not a dataset
 
 _trusted_here: set = set()
@@ -45,12 +49,24 @@ def read_source(path: str) -> str:
     return raw.decode("utf-8")
 
 
+def _state_dir() -> str:
+    return os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
+
+
 def trust_file() -> str:
     path = os.environ.get(TRUST_ENV)
     if path:
         return path
-    state = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
-    return os.path.join(state, "periodic-optimal-control", "trusted-sources")
+    return os.path.join(_state_dir(), "periodic-optimal-control", "trusted-sources")
+
+
+def _trust_files() -> list:
+    """The trust file, and where no trust file is named, the one of the tool's former name."""
+    if os.environ.get(TRUST_ENV):
+        return [trust_file()]
+    legacy = os.environ.get(LEGACY_TRUST_ENV) or os.path.join(_state_dir(), LEGACY_TRUST_DIR,
+                                                               "trusted-sources")
+    return [trust_file(), legacy]
 
 
 def remember(sha256: str, path: str) -> None:
@@ -73,11 +89,14 @@ def remember(sha256: str, path: str) -> None:
 
 
 def _listed(sha256: str) -> bool:
-    try:
-        with open(trust_file()) as fh:
-            return any(line.split(" ", 1)[0] == sha256 for line in fh)
-    except (OSError, UnicodeDecodeError):
-        return False
+    for path in _trust_files():
+        try:
+            with open(path) as fh:
+                if any(line.split(" ", 1)[0] == sha256 for line in fh):
+                    return True
+        except (OSError, UnicodeDecodeError):
+            continue
+    return False
 
 
 def trusted(sha256: str) -> bool:

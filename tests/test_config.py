@@ -129,3 +129,62 @@ def test_command_line_misuse_is_one_line(module, args):
                           text=True)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "error" in proc.stderr
+
+
+def test_a_builtin_takes_only_its_own_problem_options(monkeypatch):
+    """earth is the cruise's option (its OPTIONS); a builtin without options refuses it."""
+    import problems.loader as loader
+    from core.checks import ConfigError
+    from transcription import config
+    monkeypatch.setitem(loader.BUILTINS, "bare", "tests.problems.resonant")
+    with pytest.raises(ConfigError, match=r"problem\.earth"):
+        config._problem_spec("x.yaml", {"builtin": "bare", "earth": "flat"}, ROOT)
+    assert config._problem_spec("x.yaml", {"builtin": "cruise", "earth": "spherical"}, ROOT) \
+        .options == {"earth": "spherical"}
+
+
+def _family_yaml(tmp_path, limits, direction="both") -> str:
+    path = tmp_path / "fam.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "fam", "start": {"config": os.path.join(ROOT, "configs", "pumped_oscillator.yaml")},
+        "continuation": {"direction": direction, "members": 3}, "limits": limits}))
+    return str(path)
+
+
+@pytest.mark.parametrize("limits, direction, key", [
+    ({"mahc": [2, 9]}, "both", "limits.mahc"),            # a word the problem does not have
+    ({}, "increasing_mach", "continuation.direction"),    # the cruise's word, not this problem's
+])
+def test_a_familys_word_for_the_label_is_checked_before_the_start_is_solved(
+        tmp_path, monkeypatch, limits, direction, key):
+    import transcription.run
+    from core.checks import ConfigError
+    from families.config import load_family_config
+    from families.run import run_family
+
+    def no_solve(*a, **k):
+        raise AssertionError("the start config was solved before its words were checked")
+    monkeypatch.setattr(transcription.run, "solve", no_solve)
+    cfg = load_family_config(_family_yaml(tmp_path, limits, direction))
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        run_family(cfg, log=lambda *a: None)
+
+
+def test_a_limits_key_that_is_not_a_word_is_one_line(tmp_path, capsys):
+    from families.cli import main as family_main
+    assert family_main([_family_yaml(tmp_path, {1: [2, 9], "mach": [2, 9]})]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "limits.1" in err[0], err
+
+
+def test_sources_trusted_under_the_tools_former_name_stay_trusted(tmp_path, monkeypatch):
+    from problems import sources
+    monkeypatch.delenv(sources.TRUST_ENV, raising=False)
+    monkeypatch.delenv(sources.LEGACY_TRUST_ENV, raising=False)
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path))
+    old = tmp_path / sources.LEGACY_TRUST_DIR / "trusted-sources"
+    old.parent.mkdir()
+    old.write_text("ab" * 32 + " /somewhere/problem.py\n")
+    assert sources._listed("ab" * 32) and not sources._listed("cd" * 32)
+    monkeypatch.setenv(sources.TRUST_ENV, str(tmp_path / "named"))     # a named file is the only one
+    assert not sources._listed("ab" * 32)

@@ -128,6 +128,7 @@ def test_family_files_and_crossing_solutions_verify(flat_family, capsys):
     s = json.loads((out / "summary.json").read_text())
     for key in ("members", "crossings", "folds", "unit_circle_events"):
         assert key in s
+    assert run.to_dict()["members"] == s["members"]      # the API's FamilyResult says the same
     for c in s["crossings"]:
         for key in ("peak_altitude_mach", "J", "H", "period", "saving_percent", "verdict"):
             assert key in c

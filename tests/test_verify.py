@@ -418,7 +418,8 @@ def test_a_re_solve_that_fails_from_a_cold_barrier_starts_again_from_the_stored_
     sol = dataclasses.replace(mach_capped, record=dataclasses.replace(
         mach_capped.record, solver=dict(mach_capped.record.solver, max_iter=15)))
     rep = verify_solution(sol).report
-    assert [r["start"] for r in rep["first_order"]["resolves"]] == ["warm", "warm"]
+    starts = [r["starts"] for r in rep["first_order"]["resolves"]]
+    assert all(s.startswith("cold: max_iterations") and "; warm: optimal" in s for s in starts), starts
     assert all(r["status"] == "optimal" for r in rep["first_order"]["resolves"])
     assert abs(rep["first_order"]["resolves"][0]["J"] - sol.J) <= 1e-12 * sol.J
     assert rep["direct_second_variation"]["positive"] and rep.verdict == "inconclusive"

@@ -101,9 +101,10 @@ class RunConfig:
 
 def _problem_spec(src, raw, base_dir) -> ProblemSpec:
     raw = {} if raw is None else raw
-    builtin_options = {} if not isinstance(raw, dict) or "file" in raw else \
-        _builtin_options(src, raw.get("builtin", DEFAULT_BUILTIN))
-    known = set(builtin_options) if builtin_options else \
+    # A builtin takes its own options; with a file, a builtin's option is named as such.
+    names_builtin = isinstance(raw, dict) and "file" not in raw
+    builtin_options = _builtin_options(src, raw.get("builtin", DEFAULT_BUILTIN)) if names_builtin else {}
+    known = set(builtin_options) if names_builtin else \
         {k for b in BUILTINS for k in _builtin_options(src, b)}
     problem = check_mapping(src, "problem", raw, {"builtin", "file", "parameters"} | known)
     if "file" in problem and "builtin" in problem:

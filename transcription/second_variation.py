@@ -174,11 +174,11 @@ def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = 
     results, resolves = [], []
     for grid in (sol.grid, refined_grid(sol.grid)):
         say(f"re-solving the solution on {grid.n} points")
-        nlp, res, start = _resolve(problem, sol, grid, bounds, solver)
+        nlp, res, starts = _resolve(problem, sol, grid, bounds, solver)
         back = res.status == "optimal" and _same_orbit(res, sol)
         resolves.append({"n_points": int(grid.n), "status": res.status if back or res.status != "optimal"
                          else "another_orbit", "J": res.J, "active_bounds": res.active_bounds,
-                         "start": start})
+                         "starts": starts})
         if back:
             say(f"the reduced Hessian on {grid.n} points")
             r = reduced_hessian(nlp, res.z, res.lam_g, res.lam_x)
@@ -202,19 +202,24 @@ def _resolve(problem, sol, grid, bounds, solver) -> tuple:
     from .nlp import HOMOTOPY_MU
     from .run import phase_anchor
     guess = guess_from_solution(grid, sol, problem)
+    tried = []
     for warm, start in ((False, "cold"), (HOMOTOPY_MU, "warm")):
         nlp = PeriodicCollocationNLP(problem, grid, sol.level_values, bounds,
                                      dict(solver or {}, print_level=0), warm_start=warm,
                                      anchor=phase_anchor(problem, grid, guess),
                                      piecewise_constant=piecewise(sol))
         res = nlp.solve(guess)
-        if res.status == "optimal" and _same_orbit(res, sol):
+        back = res.status == "optimal" and _same_orbit(res, sol)
+        tried.append(f"{start}: {res.status if back or res.status != 'optimal' else 'another_orbit'}"
+                     f" (J = {res.J:.12g})")
+        if back:
             break
-    return nlp, res, start
+    return nlp, res, "; ".join(tried)
 
 
 def _same_orbit(res, sol) -> bool:
-    """The re-solve's J is the stored orbit's, to the mesh error the run estimated (a
-    refined mesh moves J by about that much) and never closer than 1e-6 relative."""
-    tol = max(1e-6, 10.0 * float(sol.record.mesh_error or 0.0))
-    return abs(res.J - sol.J) <= tol * max(1.0, abs(sol.J))
+    """The re-solve's J is the stored orbit's: to 1e-4 relative, or a hundred times the mesh
+    error the run estimated (a refined mesh moves J by about that much; another local optimum,
+    such as the steady cruise a failed re-solve found, differs by percents)."""
+    tol = max(1e-4, 100.0 * float(sol.record.mesh_error or 0.0))
+    return abs(res.J - sol.J) <= tol * abs(sol.J) + 1e-12
