@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.checks import ConfigError
 from .members import ParameterMember, structure_of  # noqa: F401  (the members' names, used here)
 
-from core.checks import ConfigError
 
 
 @dataclass

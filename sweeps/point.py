@@ -14,9 +14,9 @@ import os
 import tempfile
 import time
 
+from core.records import STORED
 from .config import apply_overrides
 
-from core.records import STORED
 
 SOLVED = ("optimal",)      # a warm start that ends otherwise is tried again cold
 

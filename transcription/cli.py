@@ -15,10 +15,10 @@ import sys
 
 from core import interrupt
 from core.cliutil import config_parser, run_config_command, run_interruptible
-from .config import ConfigError, load_config
 from core.output import write_json
 from core.solution import save_solution
 from core.records import QUALIFIED, is_stored
+from .config import ConfigError, load_config
 
 EXIT_QUALIFIED = 3
 

@@ -10,8 +10,8 @@ import numpy as np
 
 from core.plotting import fixed_layout, pyplot, save_figure
 from core import interrupt
-from .analysis import problem_of, solution_view
 from core.solution import OrbitSolution, load_solution
+from .analysis import problem_of, solution_view
 
 OWN = "the problem's own figures"     # the unit of orbit_figures that is the problem's hook
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from core.checks import ConfigError
-from .config import GuessConfig, RunConfig
 from core.mesh import OrbitGrid, interpolate_collocated
-from .nlp import Guess
 from core.solution import OrbitSolution, orbit_end
+from .config import GuessConfig, RunConfig
+from .nlp import Guess
 
 
 def _midpoint(bounds, fallback: float = 0.0) -> float:

@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from problems import identity
+from core.mesh import OrbitGrid, PhaseMesh
+from core.records import RunRecord
+from core.solution import OrbitSolution, orbit_end
 from .config import RunConfig
 from .first_guess import first_guess, initial_guess
 from .guess import guess_from_solution, merged_bounds
-from core.mesh import OrbitGrid, PhaseMesh
 from .nlp import HOMOTOPY_MU, Guess, NLPResult, PeriodicCollocationNLP
 from .refine import refine, segment_errors
-from core.records import RunRecord
-from core.solution import OrbitSolution, orbit_end
 from .structure import rotated_guess, structure_from_solution
 from .summary import (arcs_at_floor, degenerate_reasons, make_summary, orbit_scale, period_bounds,
                       qualifications, reported_active_bounds, run_status)

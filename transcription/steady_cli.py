@@ -13,8 +13,8 @@ import os
 import sys
 
 from core.cliutil import config_parser, run_config_command, run_interruptible
-from .config import load_config
 from core.output import write_json
+from .config import load_config
 from .steady import optimal_steady_state, steady_applicability, steady_guess, steady_report
 
 

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .analysis import diagnostics, expected_H, solution_view
 from core.solution import OrbitSolution, orbit_end
+from .analysis import diagnostics, expected_H, solution_view
 
 
 # An orbit whose period is below this fraction of the system's shortest natural
