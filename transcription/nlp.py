@@ -349,14 +349,14 @@ class PeriodicCollocationNLP:
         """What the expressions depend on: the grid, the levels, the switched symbol free or
         not, the piecewise-constant controls, a period row, and the scales of z."""
         grid = tuple((ph.fractions.tobytes(), ph.degrees.tobytes()) for ph in self.grid.phases)
-        return (id(self.problem), grid, np.asarray(self.level_values).tobytes(), self.free_switched,
-                self.piecewise_constant, "period" in self.bounds,
-                None if z_scale is None else np.asarray(z_scale).tobytes()) + more
+        structure = (id(self.problem), grid, np.asarray(self.level_values).tobytes(),
+                     self.free_switched, self.piecewise_constant, "period" in self.bounds)
+        return (structure, None if z_scale is None else np.asarray(z_scale).tobytes()) + more
 
     def _forget_other_meshes(self, key: tuple) -> None:
         """Keep the shared expressions of one mesh and structure only: a refined mesh never
         comes back, and the graphs of 4096 points weigh tens of MB."""
-        for old in [k for k in self._shared if k[:6] != key[:6]]:
+        for old in [k for k in self._shared if k[0] != key[0]]:
             del self._shared[old]
 
     def _expressions(self, z_scale=None) -> tuple:

@@ -174,18 +174,16 @@ def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = 
     results, resolves = [], []
     for grid in (sol.grid, refined_grid(sol.grid)):
         say(f"re-solving the solution on {grid.n} points")
-        nlp, res, starts = _resolve(problem, sol, grid, bounds, solver)
-        back = res.status == "optimal" and _same_orbit(res, sol)
-        resolves.append({"n_points": int(grid.n), "status": res.status if back or res.status != "optimal"
-                         else "another_orbit", "J": res.J, "active_bounds": res.active_bounds,
-                         "starts": starts})
-        if back:
+        nlp, res, status, starts = _resolve(problem, sol, grid, bounds, solver)
+        resolves.append({"n_points": int(grid.n), "status": status, "J": res.J,
+                         "active_bounds": res.active_bounds, "starts": starts})
+        if status == "optimal":
             say(f"the reduced Hessian on {grid.n} points")
             r = reduced_hessian(nlp, res.z, res.lam_g, res.lam_x)
         else:
             r = {"n_points": int(grid.n), "kkt_residual": float("nan"), "lowest_scaled": [float("nan")],
                  "negative_count": 0, "null_space_dimension": 0, "active_inequalities": 0}
-        r["status"] = resolves[-1]["status"]
+        r["status"] = status
         results.append(r)
     out = two_mesh_summary(results)
     out["resolves"] = resolves
@@ -193,7 +191,7 @@ def solution_second_variation(problem, sol, bounds: dict, solver: dict | None = 
 
 
 def _resolve(problem, sol, grid, bounds, solver) -> tuple:
-    """(nlp, result, start) of the stored solution solved again on `grid`: from a cold
+    """(nlp, result, status, starts) of the stored solution solved again on `grid`: from a cold
     barrier first (the multipliers found afresh), and where that ends elsewhere or fails, from
     the stored point with a small barrier (a cold barrier can push an orbit that rides a bound
     off it and on to another optimum: the flat cruise at T_max = 58000 lb, K = 0.6 went to
@@ -209,12 +207,16 @@ def _resolve(problem, sol, grid, bounds, solver) -> tuple:
                                      anchor=phase_anchor(problem, grid, guess),
                                      piecewise_constant=piecewise(sol))
         res = nlp.solve(guess)
-        back = res.status == "optimal" and _same_orbit(res, sol)
-        tried.append(f"{start}: {res.status if back or res.status != 'optimal' else 'another_orbit'}"
-                     f" (J = {res.J:.12g})")
-        if back:
+        status = _resolve_status(res, sol)
+        tried.append(f"{start}: {status} (J = {res.J:.12g})")
+        if status == "optimal":
             break
-    return nlp, res, "; ".join(tried)
+    return nlp, res, status, "; ".join(tried)
+
+
+def _resolve_status(res, sol) -> str:
+    """The re-solve's status, "another_orbit" where it converged away from the stored one."""
+    return "another_orbit" if res.status == "optimal" and not _same_orbit(res, sol) else res.status
 
 
 def _same_orbit(res, sol) -> bool:
